@@ -1,0 +1,1 @@
+"""One module per `pioneer-bridge` verb (see pioneer_bridge/cli.py)."""

@@ -1,0 +1,1 @@
+"""The paper's dual fuzzy navigation controller: pure, one call per robot cycle."""

@@ -1,0 +1,1 @@
+"""Pure, sans-I/O implementation of the Pioneer P2OS/ARCOS robot-link protocol."""
