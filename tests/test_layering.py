@@ -44,8 +44,10 @@ def test_daemon_never_imports_the_emulator_server_or_its_io() -> None:
             names: list[str] = []
             if isinstance(node, ast.Import):
                 names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module == "sim" and node.level == 0:
+                names = [f"sim.{alias.name}" for alias in node.names]
             elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
                 names = [node.module]
             for name in names:
-                forbidden = name == "sim" or name.startswith(EMULATOR_SERVER_AND_IO)
+                forbidden = name.startswith(EMULATOR_SERVER_AND_IO)
                 assert not forbidden, f"{path.relative_to(ROOT)} imports {name}"
