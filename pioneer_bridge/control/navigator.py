@@ -1,0 +1,290 @@
+"""The navigator: closest-point search + supervisor + the two fuzzy controllers, one call a cycle.
+
+Pure: no I/O, no clock, no asyncio. State (the search window, the supervisor's mode, "done") is
+held by the object; everything else comes in with `NavInput` and goes out with `NavOutput`.
+
+Each cycle:
+1. sonar ranges of the front ring (ARIA order 0..7, mm; None = no reading yet or out of range,
+   taken as ``no_reading_mm``) are reduced to the right / front / left groups by bearing (eq 14
+   read by bearing, CONTROLLER.md §4), the poses coming from `protocol.robots`;
+2. the search gives eta_min, phi_min, theta_a (eqs 3-12);
+3. both controllers are evaluated (one compiled call), the supervisor picks one (eqs 13-15);
+4. no rule fired in the active controller -> mode "stop", v = w = 0 (never "midpoint");
+5. the end of the path: i_min = N, within ``goal.tolerance_mm`` of G_N and past it along the
+   path's final direction -> mode "done" (latched), v = w = 0;
+6. past the end but farther than the tolerance (the robot missed G_N sideways, typically just
+   after an avoidance manoeuvre): the path gives no more guidance (phi and theta_a would point
+   behind), so the tracking controller is steered at G_N itself: eta = |G_N - robot| and
+   theta_a = phi = the bearing of G_N (eq 10 with atan2), until the robot is within tolerance.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import numpy.typing as npt
+
+from pioneer_bridge.control.config import ControllerConfig, FuzzyConfig, GroupsConfig
+from pioneer_bridge.control.fuzzy import CompiledFuzzy, FuzzySystem
+from pioneer_bridge.control.rules import avoidance_system, tracking_system
+from pioneer_bridge.control.search import ClosestPointSearch, SearchResult, to_robot_frame
+from pioneer_bridge.control.supervisor import Supervisor
+from pioneer_bridge.control.trajectory import Trajectory
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True)
+class NavInput:
+    """One cycle's state: pose (odometry frame, mm / rad) and the 8 front sonar ranges (mm)."""
+
+    x_mm: float
+    y_mm: float
+    th_rad: float
+    sonar_mm: Sequence[float | None] | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class NavOutput:
+    """One cycle's command and everything the cycle log needs."""
+
+    v_mm_s: float
+    w_deg_s: float
+    mode: str  # "track" | "avoid" | "stop" | "done"
+    stop_reason: str | None
+    eta_min_mm: float
+    phi_min_deg: float
+    theta_a_deg: float
+    i_min: int
+    switch_reason: str | None
+    groups_mm: tuple[float, float, float]  # right, front, left
+    switches: int
+    global_search: str | None  # "start" / "re-search" when the search went global
+
+
+class DualEvaluator:
+    """Both controllers compiled for batched evaluation (one numpy pass when they share the
+    inference kind). `evaluate(tracking (B, 3), avoidance (B, 3))` returns
+    (tracking (B, 2) [v_mm_s, w_deg_s], avoidance (B, 2), fired (B, 2) [tracking, avoidance])."""
+
+    def __init__(self, tracking: FuzzySystem, avoidance: FuzzySystem) -> None:
+        self.tracking, self.avoidance = tracking, avoidance
+        same = (tracking.inference, tracking.n_samples) == (
+            avoidance.inference,
+            avoidance.n_samples,
+        )
+        self._joint = CompiledFuzzy([tracking, avoidance]) if same else None
+        self._each = None if same else (CompiledFuzzy(tracking), CompiledFuzzy(avoidance))
+
+    def evaluate_row(self, row: FloatArray) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
+        """(B, 6) inputs [eta, theta_a, phi, right, front, left] -> (B, 4) outputs
+        [v_track, w_track, v_avoid, w_avoid] and fired (B, 2): the one-robot fast path."""
+        if self._joint is not None:
+            return self._joint.evaluate(row)
+        to, ao, fired = self.evaluate(row[:, :3], row[:, 3:])
+        return np.concatenate([to, ao], axis=1), fired
+
+    def evaluate(
+        self, tracking_x: npt.ArrayLike, avoidance_x: npt.ArrayLike
+    ) -> tuple[FloatArray, FloatArray, npt.NDArray[np.bool_]]:
+        """Evaluate both controllers for a batch of robots."""
+        tx = np.atleast_2d(np.asarray(tracking_x, dtype=np.float64))
+        ax = np.atleast_2d(np.asarray(avoidance_x, dtype=np.float64))
+        if self._joint is not None:
+            out, fired = self._joint.evaluate(np.concatenate([tx, ax], axis=1))
+            return out[:, :2], out[:, 2:], fired
+        assert self._each is not None
+        (to, tf), (ao, af) = self._each[0].evaluate(tx), self._each[1].evaluate(ax)
+        return to, ao, np.concatenate([tf, af], axis=1)
+
+
+@lru_cache(maxsize=16)
+def _evaluator(tracking: FuzzyConfig, avoidance: FuzzyConfig) -> DualEvaluator:
+    return DualEvaluator(tracking_system(tracking), avoidance_system(avoidance))
+
+
+def dual_evaluator(config: ControllerConfig) -> DualEvaluator:
+    """The (cached) compiled evaluator of a configuration's two controllers."""
+    return _evaluator(config.tracking, config.avoidance)
+
+
+def group_indices(model: str, groups: GroupsConfig) -> tuple[tuple[int, ...], ...]:
+    """Front-ring sonar indices of the right, front and left groups, by bearing.
+
+    The poses come from `protocol.robots` (P2OS.md §6.2); on a Pioneer 2 this gives right =
+    (5, 6, 7) at -30/-50/-90 deg, front = (2, 3, 4, 5), left = (0, 1, 2).
+    """
+    from protocol.robots import robot_params
+
+    poses = robot_params(model).front_sonar_poses
+    out = []
+    for lo, hi in (groups.right_deg, groups.front_deg, groups.left_deg):
+        idx = tuple(i for i, p in enumerate(poses) if lo <= p.th_deg <= hi)
+        if not idx:
+            raise ValueError(f"no front sonar of {model!r} has a bearing in [{lo}, {hi}] deg")
+        out.append(idx)
+    return tuple(out)
+
+
+class Navigator:
+    """Search + supervisor + controllers for one robot following one trajectory."""
+
+    def __init__(self, config: ControllerConfig, trajectory: Trajectory) -> None:
+        self.config = config
+        self.trajectory = trajectory
+        self.search = ClosestPointSearch(trajectory, config.search)
+        self.supervisor = Supervisor(config.supervisor)
+        self.evaluator = dual_evaluator(config)
+        self.groups = group_indices(config.robot_model, config.groups)
+        self.done = False
+
+    # -- the three phases, split so that many robots can share one batched evaluation ------
+    def prepare(self, inp: NavInput) -> tuple[SearchResult, tuple[float, float, float]]:
+        """Search and group the sonars: the controllers' inputs for this cycle."""
+        far = self.config.supervisor.no_reading_mm
+        sonar = list(inp.sonar_mm) if inp.sonar_mm is not None else []
+        ranges = [far] * 8
+        for i, r in enumerate(sonar[:8]):
+            if r is not None and math.isfinite(r) and r >= 0.0:
+                ranges[i] = min(float(r), far)
+        g = tuple(min(ranges[i] for i in idx) for idx in self.groups)
+        result = self.search.step(inp.x_mm, inp.y_mm, inp.th_rad)
+        if self._past_end(inp, result) and not self._at_end(inp, result):
+            result = self._seek_goal(inp, result)
+        return result, (g[0], g[1], g[2])
+
+    def _seek_goal(self, inp: NavInput, result: SearchResult) -> SearchResult:
+        xn, yn, _ = self.trajectory.point(self.trajectory.n)
+        rx, ry = to_robot_frame(xn - inp.x_mm, yn - inp.y_mm, inp.th_rad)
+        bearing = math.atan2(ry, rx)
+        return dataclasses.replace(
+            result,
+            eta_min_mm=math.hypot(rx, ry),
+            phi_min_rad=bearing,
+            theta_a_rad=bearing,
+            rx_mm=rx,
+            ry_mm=ry,
+            x_min_mm=xn,
+            y_min_mm=yn,
+        )
+
+    @staticmethod
+    def features(
+        result: SearchResult, groups: tuple[float, float, float]
+    ) -> tuple[list[float], list[float]]:
+        """(tracking inputs [eta_mm, theta_a_deg, phi_min_deg], avoidance inputs [r, f, l])."""
+        tracking = [
+            result.eta_min_mm,
+            math.degrees(result.theta_a_rad),
+            math.degrees(result.phi_min_rad),
+        ]
+        return tracking, list(groups)
+
+    def finish(
+        self,
+        inp: NavInput,
+        result: SearchResult,
+        groups: tuple[float, float, float],
+        tracking_out: Sequence[float],
+        avoidance_out: Sequence[float],
+        fired: Sequence[bool],
+    ) -> NavOutput:
+        """Supervisor, stop and done rules: the command of this cycle."""
+        state = self.supervisor.step(groups)
+        mode = state.mode
+        stop_reason: str | None = None
+        if mode == "track":
+            v, w, ok = tracking_out[0], tracking_out[1], fired[0]
+        else:
+            v, w, ok = avoidance_out[0], avoidance_out[1], fired[1]
+        if not ok or not (math.isfinite(v) and math.isfinite(w)):
+            mode, stop_reason, v, w = "stop", f"no rule fired in {state.mode}", 0.0, 0.0
+        if not self.done and self._at_end(inp, result):
+            self.done = True
+        if self.done:
+            mode, v, w = "done", 0.0, 0.0
+        return NavOutput(
+            v_mm_s=float(v),
+            w_deg_s=float(w),
+            mode=mode,
+            stop_reason=stop_reason,
+            eta_min_mm=result.eta_min_mm,
+            phi_min_deg=math.degrees(result.phi_min_rad),
+            theta_a_deg=math.degrees(result.theta_a_rad),
+            i_min=result.i_min,
+            switch_reason=state.switch_reason,
+            groups_mm=groups,
+            switches=state.switches,
+            global_search=result.global_search,
+        )
+
+    def _past_end(self, inp: NavInput, result: SearchResult) -> bool:
+        """i_min = N and the robot beyond G_N along the path's final direction."""
+        t = self.trajectory
+        if result.i_min != t.n:
+            return False
+        xn, yn, an = t.point(t.n)
+        return (inp.x_mm - xn) * math.cos(an) + (inp.y_mm - yn) * math.sin(an) >= 0.0
+
+    def _at_end(self, inp: NavInput, result: SearchResult) -> bool:
+        xn, yn, _ = self.trajectory.point(self.trajectory.n)
+        near = math.hypot(inp.x_mm - xn, inp.y_mm - yn) <= self.config.goal_tolerance_mm
+        return near and self._past_end(inp, result)
+
+    def invalid(self, inp: NavInput) -> NavOutput | None:
+        """A "stop" output when the pose is not finite (the search state is left untouched)."""
+        if math.isfinite(inp.x_mm) and math.isfinite(inp.y_mm) and math.isfinite(inp.th_rad):
+            return None
+        nan = math.nan
+        return NavOutput(
+            v_mm_s=0.0,
+            w_deg_s=0.0,
+            mode="done" if self.done else "stop",
+            stop_reason=None if self.done else "pose not finite",
+            eta_min_mm=nan,
+            phi_min_deg=nan,
+            theta_a_deg=nan,
+            i_min=-1 if self.search.p_b is None else self.search.p_b,
+            switch_reason=None,
+            groups_mm=(nan, nan, nan),
+            switches=self.supervisor.switches,
+            global_search=None,
+        )
+
+    def step(self, inp: NavInput) -> NavOutput:
+        """One cycle: state in, command out."""
+        bad = self.invalid(inp)
+        if bad is not None:
+            return bad
+        result, groups = self.prepare(inp)
+        tx, ax = self.features(result, groups)
+        out, fired = self.evaluator.evaluate_row(np.asarray([tx + ax]))
+        row = out[0].tolist()
+        return self.finish(inp, result, groups, row[:2], row[2:], fired[0].tolist())
+
+
+def step_many(navigators: Sequence[Navigator], inputs: Sequence[NavInput]) -> list[NavOutput]:
+    """One cycle for many robots sharing one configuration: a single batched fuzzy evaluation."""
+    if len(navigators) != len(inputs):
+        raise ValueError(f"{len(navigators)} navigators but {len(inputs)} inputs")
+    if not navigators:
+        return []
+    evaluator = navigators[0].evaluator
+    if any(n.evaluator is not evaluator for n in navigators):
+        raise ValueError("step_many needs navigators built from one configuration")
+    outputs: list[NavOutput | None] = [
+        n.invalid(i) for n, i in zip(navigators, inputs, strict=True)
+    ]
+    live = [k for k, o in enumerate(outputs) if o is None]
+    if live:
+        prepared = [navigators[k].prepare(inputs[k]) for k in live]
+        feats = [Navigator.features(r, g) for r, g in prepared]
+        to, ao, fired = evaluator.evaluate([f[0] for f in feats], [f[1] for f in feats])
+        for j, (k, (r, g)) in enumerate(zip(live, prepared, strict=True)):
+            outputs[k] = navigators[k].finish(inputs[k], r, g, to[j], ao[j], fired[j])
+    return [o for o in outputs if o is not None]
