@@ -90,6 +90,9 @@ class PlannerConfig:
     cell_mm: float
     margin_mm: float
     padding_mm: float
+    # Prefer a clearance at which the sonar sees known obstacles beyond the supervisor's leave
+    # distance (planner.py); margin_mm is then the fallback for passages too narrow for it.
+    sonar_clearance: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -201,6 +204,10 @@ class _Reader:
         if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
             raise self.fail(name, f"expected an integer >= {minimum}, got {value!r}")
         return value
+
+    def optional_boolean(self, name: str, default: bool) -> bool:
+        """A boolean key that may be absent (keys added after a configuration was fixed)."""
+        return self.boolean(name) if name in self.table else default
 
     def boolean(self, name: str) -> bool:
         value = self.get(name)
@@ -339,6 +346,7 @@ def config_from_dict(data: dict[str, Any], source: str = "<dict>") -> Controller
         cell_mm=pl.number("cell_mm", positive=True),
         margin_mm=pl.number("margin_mm", minimum=0.0),
         padding_mm=pl.number("padding_mm", minimum=0.0),
+        sonar_clearance=pl.optional_boolean("sonar_clearance", False),
     )
     pl.done()
     tracking = _fuzzy(top.sub("tracking"), TRACKING_VARS, TRACKING_INPUTS)

@@ -8,6 +8,20 @@
 3. Line-of-sight shortcutting smooths the cell path into a few straight segments.
 4. The caller fillets and samples the polyline into G (`trajectory.polyline_trajectory`).
 No path -> `PlanningError` naming the start and the goal.
+
+Sonar clearance (``planner.sonar_clearance``, the default configuration). The supervisor switches
+to avoidance on *every* sonar reading under ``enter_mm`` (eq 15), known obstacles included, so a
+path that passes a known obstacle at the bare robot radius + margin makes the robot detour around
+an obstacle the planner already went round. With this option the planner first inflates by
+
+    sonar_inflation = max |front sonar mount - rotation centre| + supervisor.leave_mm + cell_mm
+
+An obstacle farther than that from the rotation centre is more than ``leave_mm`` from every
+transducer (triangle inequality), so a robot on the path reads it beyond the leave distance and
+stays in tracking; one cell absorbs the rasterisation (a free cell's centre is beyond the
+inflation, a point in it up to half a diagonal nearer). Where that leaves no path (a corridor
+narrower than twice the clearance, or a start or goal near an obstacle), it plans again with the
+minimum inflation, robot radius + ``margin_mm``, and the robot will make avoidance detours there.
 """
 
 from __future__ import annotations
@@ -24,6 +38,7 @@ import numpy.typing as npt
 from pioneer_bridge.control.config import ControllerConfig
 
 Point = tuple[float, float]
+FRONT_SONARS = 8
 BoolArray = npt.NDArray[np.bool_]
 FloatArray = npt.NDArray[np.float64]
 
@@ -164,20 +179,48 @@ def shortcut(grid: Grid, points: Sequence[Point]) -> list[Point]:
     return out
 
 
+def sonar_inflation_mm(model: str, leave_mm: float, cell_mm: float) -> float:
+    """The inflation at which a robot on the path reads known obstacles beyond ``leave_mm``."""
+    from protocol.robots import robot_params
+
+    params = robot_params(model)
+    # The front ring (ARIA 0..7) is what the supervisor reads (navigator.NavInput.sonar_mm).
+    reach = max(math.hypot(p.x_mm, p.y_mm) for p in params.sonar_poses[:FRONT_SONARS])
+    return reach + leave_mm + cell_mm
+
+
 def plan_path(
     world: Any, start_xy: Point, goal_xy: Point, config: ControllerConfig
 ) -> tuple[Point, ...]:
-    """A smoothed polyline from start to goal around the world's known obstacles."""
+    """A smoothed polyline from start to goal around the world's known obstacles.
+
+    With ``planner.sonar_clearance`` the sonar inflation is tried first (module docstring), then
+    the minimum one; the error of the minimum one is raised when neither finds a path.
+    """
     from protocol.robots import robot_params
 
     pc = config.planner
-    radius = robot_params(world.robot.model).radius_mm
-    inflate = radius + pc.margin_mm
+    minimum = robot_params(world.robot.model).radius_mm + pc.margin_mm
+    if pc.sonar_clearance:
+        preferred = sonar_inflation_mm(world.robot.model, config.supervisor.leave_mm, pc.cell_mm)
+        if preferred > minimum:
+            try:
+                return _plan(world, start_xy, goal_xy, config, preferred)
+            except PlanningError:
+                pass  # too narrow for the sonar clearance: plan at the minimum below
+    return _plan(world, start_xy, goal_xy, config, minimum)
+
+
+def _plan(
+    world: Any, start_xy: Point, goal_xy: Point, config: ControllerConfig, inflate: float
+) -> tuple[Point, ...]:
+    """Plan with one inflation (robot centre to obstacle, mm)."""
+    from sim.geometry import bounding_circle
+
+    pc = config.planner
     shapes = [o.shape for o in world.known_obstacles()]
     xs, ys = [start_xy[0], goal_xy[0]], [start_xy[1], goal_xy[1]]
     for s in shapes:
-        from sim.geometry import bounding_circle
-
         cx, cy, r = bounding_circle(s)
         xs += [cx - r, cx + r]
         ys += [cy - r, cy + r]

@@ -116,6 +116,9 @@ def test_other_refusals_name_the_key() -> None:
     d = _data()
     d["supervisor"]["leave_mm"] = 300.0
     _refused(d, r"supervisor.leave_mm: must be >= enter_mm")
+    d = _data()
+    d["planner"]["sonar_clearance"] = "yes"
+    _refused(d, r"planner.sonar_clearance: expected true or false")
 
 
 def test_a_membership_kind_that_is_not_a_string() -> None:

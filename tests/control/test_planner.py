@@ -16,12 +16,15 @@ from pioneer_bridge.control import (
     polyline_trajectory,
     world_trajectory,
 )
-from pioneer_bridge.control.planner import occupancy_grid
+from pioneer_bridge.control.planner import occupancy_grid, sonar_inflation_mm
 from sim.geometry import Shape
 from sim.world import World
 
 CFG = load_controller_config("default")
 INFLATE = 250.0 + CFG.planner.margin_mm  # Pioneer 2 radius (P2OS.md §6.1) + margin
+# The default's preferred inflation: farthest front sonar from the centre (p2dx sonar 3 at
+# (166, 27) mm, P2OS.md §6.2) + the leave distance (450 mm) + one 50 mm cell.
+SONAR_INFLATE = math.hypot(166.0, 27.0) + 450.0 + 50.0
 
 WORLD = """
 [robot]
@@ -66,10 +69,58 @@ def test_path_goes_around_a_known_wall_with_the_inflation_kept(tmp_path: Path) -
     world = _world(tmp_path, WALL.format(known="true"))
     points = plan_path(world, (0.0, 0.0), (4000.0, 0.0), CFG)
     assert points[0] == (0.0, 0.0) and points[-1] == (4000.0, 0.0)
-    assert 3 <= len(points) <= 6  # smoothed into a few segments
+    assert 3 <= len(points) <= 8  # a few segments (more round the 668 mm inflated wall end)
     shapes = [o.shape for o in world.known_obstacles()]
-    assert _clearance(points, shapes) >= INFLATE - CFG.planner.cell_mm
+    # Room everywhere: the default keeps the sonar clearance, not just radius + margin.
+    assert _clearance(points, shapes) >= SONAR_INFLATE - CFG.planner.cell_mm
     assert max(abs(y) for _, y in points) >= 1500.0  # around an end of the wall
+
+
+def test_sonar_inflation_follows_the_sonar_mounts_and_the_leave_distance() -> None:
+    assert CFG.planner.sonar_clearance
+    assert sonar_inflation_mm("p2dx", CFG.supervisor.leave_mm, 50.0) == pytest.approx(SONAR_INFLATE)
+    assert sonar_inflation_mm("p2dx", 600.0, 50.0) == pytest.approx(SONAR_INFLATE + 150.0)
+
+
+def test_the_paper_plans_at_radius_plus_margin_only(tmp_path: Path) -> None:
+    paper = load_controller_config("paper")
+    assert not paper.planner.sonar_clearance
+    world = _world(tmp_path, WALL.format(known="true"))
+    shapes = [o.shape for o in world.known_obstacles()]
+    near = _clearance(plan_path(world, (0.0, 0.0), (4000.0, 0.0), paper), shapes)
+    assert INFLATE - paper.planner.cell_mm <= near < SONAR_INFLATE - CFG.planner.cell_mm
+
+
+# A 2 x 2 m room around the goal with a 1000 mm door in its left wall: wide enough for the
+# minimum inflation (2 x 350 mm), too narrow for the sonar clearance (2 x 668 mm).
+ROOM = "".join(
+    f'[[obstacles]]\nkind = "wall"\nfrom = [{a}, {b}]\nto = [{c}, {d}]\nthickness = 100.0\n'
+    for a, b, c, d in [
+        (3000, -1000, 5000, -1000),
+        (5000, -1000, 5000, 1000),
+        (5000, 1000, 3000, 1000),
+        (3000, 1000, 3000, 500),
+        (3000, -500, 3000, -1000),
+    ]
+)
+
+
+def test_a_passage_too_narrow_for_the_sonar_clearance_falls_back_to_the_minimum(
+    tmp_path: Path,
+) -> None:
+    world = _world(tmp_path, ROOM)
+    points = plan_path(world, (0.0, 0.0), (4000.0, 0.0), CFG)
+    assert points[0] == (0.0, 0.0) and points[-1] == (4000.0, 0.0)
+    shapes = [o.shape for o in world.known_obstacles()]
+    clearance = _clearance(points, shapes)
+    assert INFLATE - CFG.planner.cell_mm <= clearance < SONAR_INFLATE - CFG.planner.cell_mm
+    # Through the door: the path crosses x = 3000 inside the opening.
+    crossing = [
+        (a, b) for a, b in zip(points[:-1], points[1:], strict=True) if a[0] < 3000.0 <= b[0]
+    ]
+    assert crossing
+    (x0, y0), (x1, y1) = crossing[0]
+    assert abs(y0 + (3000.0 - x0) * (y1 - y0) / (x1 - x0)) < 500.0
 
 
 def test_unforeseen_obstacles_are_not_seen(tmp_path: Path) -> None:
