@@ -13,6 +13,7 @@ one place where the unit changes.
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -259,6 +260,41 @@ def frame_transform(
         "translation": point_mm(x_mm, y_mm),
         "rotation": yaw_quaternion(th_rad),
     }
+
+
+def _json_str(text: str) -> str:
+    return json.dumps(text)
+
+
+def pose_in_frame_json(t_ns: int, frame_id: str, x_mm: float, y_mm: float, th_rad: float) -> bytes:
+    """``pose_in_frame(...)`` as compact JSON, for finite floats: the log's per-cycle hot path.
+
+    The same bytes as ``json.dumps(pose_in_frame(...), separators=(",", ":"))`` (floats are
+    written with ``repr``, as the json module does), without building the nested dicts.
+    """
+    sec, nsec = divmod(int(t_ns), 1_000_000_000)
+    half = th_rad / 2.0
+    return (
+        f'{{"timestamp":{{"sec":{sec},"nsec":{nsec}}},"frame_id":{_json_str(frame_id)},'
+        f'"pose":{{"position":{{"x":{x_mm / MM_PER_M!r},"y":{y_mm / MM_PER_M!r},'
+        f'"z":0.0}},"orientation":{{"x":0.0,"y":0.0,'
+        f'"z":{math.sin(half)!r},"w":{math.cos(half)!r}}}}}}}'
+    ).encode()
+
+
+def frame_transform_json(
+    t_ns: int, parent: str, child: str, x_mm: float, y_mm: float, th_rad: float
+) -> bytes:
+    """``frame_transform(...)`` as compact JSON, for finite floats (see pose_in_frame_json)."""
+    sec, nsec = divmod(int(t_ns), 1_000_000_000)
+    half = th_rad / 2.0
+    return (
+        f'{{"timestamp":{{"sec":{sec},"nsec":{nsec}}},"parent_frame_id":{_json_str(parent)},'
+        f'"child_frame_id":{_json_str(child)},'
+        f'"translation":{{"x":{x_mm / MM_PER_M!r},"y":{y_mm / MM_PER_M!r},'
+        f'"z":0.0}},"rotation":{{"x":0.0,"y":0.0,'
+        f'"z":{math.sin(half)!r},"w":{math.cos(half)!r}}}}}'
+    ).encode()
 
 
 def line(

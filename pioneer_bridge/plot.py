@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import io
 import json
-import math
 import os
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -153,19 +153,106 @@ def sonar_hits_mm(
     mounts: Sequence[SonarMount],
     max_range_mm: float = SONAR_MAX_RANGE_MM,
 ) -> np.ndarray:
-    """World-frame end points (N x 2, mm) of every sonar reading shorter than ``max_range_mm``."""
-    points: list[tuple[float, float]] = []
-    for c in cycles:
-        x, y, th = float(c["x_mm"]), float(c["y_mm"]), math.radians(float(c["th_deg"]))
-        cos_t, sin_t = math.cos(th), math.sin(th)
-        for mount, r in zip(mounts, c.get("sonar_mm") or (), strict=False):
-            if r is None or not r < max_range_mm:
-                continue
-            a = math.radians(mount.th_deg)
-            sx = mount.x_mm + r * math.cos(a)
-            sy = mount.y_mm + r * math.sin(a)
-            points.append((x + sx * cos_t - sy * sin_t, y + sx * sin_t + sy * cos_t))
-    return np.array(points, dtype=float).reshape(-1, 2)
+    """World-frame end points (N x 2, mm) of every sonar reading shorter than ``max_range_mm``.
+
+    Points come cycle by cycle, and within a cycle in mount order.
+    """
+    n_mounts = len(mounts)
+    if not cycles or not n_mounts:
+        return np.empty((0, 2), dtype=float)
+    # One (cycles x mounts) table of ranges, NaN where there is no reading (None, or a cycle
+    # with fewer readings than mounts): a few array operations instead of a loop per reading.
+    ranges = np.full((len(cycles), n_mounts), np.nan)
+    for i, c in enumerate(cycles):
+        row = c.get("sonar_mm") or ()
+        for k, r in enumerate(row[:n_mounts]):
+            if r is not None:
+                ranges[i, k] = r
+    with np.errstate(invalid="ignore"):
+        hit = ranges < max_range_mm  # NaN compares false: no reading, no hit
+    rows, cols = np.nonzero(hit)
+    if not len(rows):
+        return np.empty((0, 2), dtype=float)
+    pose = np.array([(c["x_mm"], c["y_mm"], c["th_deg"]) for c in cycles], dtype=float)[rows]
+    mount = np.array([(m.x_mm, m.y_mm, m.th_deg) for m in mounts], dtype=float)[cols]
+    r = ranges[rows, cols]
+    a = np.radians(mount[:, 2])
+    sx = mount[:, 0] + r * np.cos(a)
+    sy = mount[:, 1] + r * np.sin(a)
+    th = np.radians(pose[:, 2])
+    cos_t, sin_t = np.cos(th), np.sin(th)
+    return np.column_stack(
+        (pose[:, 0] + sx * cos_t - sy * sin_t, pose[:, 1] + sx * sin_t + sy * cos_t)
+    )
+
+
+# One Agg figure per (size, dpi), with its axes, reused from call to call: building a figure,
+# its axes and their ticks from nothing, and a new renderer (which empties matplotlib's
+# text-metrics cache, keyed by renderer), was most of a figure's cost. The lock keeps two
+# threads off one figure.
+_CANVASES: dict[tuple[int, int, int], _Canvas] = {}
+_CANVASES_MAX = 4
+_CANVAS_LOCK = threading.Lock()
+#: zlib level of the PNG: level 1 encodes several times faster than the default (6), and a plot
+#: of flat colours compresses almost as well. The pixels are the same.
+PNG_COMPRESS_LEVEL = 1
+
+
+class _Canvas:
+    """A figure with the two panels' axes (left: map; right: error, with a twin for speed)."""
+
+    def __init__(self, width_px: int, height_px: int, dpi: int) -> None:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        self.fig = fig = Figure(figsize=(width_px / dpi, height_px / dpi), dpi=dpi)
+        FigureCanvasAgg(fig)
+        grid = fig.add_gridspec(
+            1, 2, width_ratios=(1.1, 1.0), wspace=0.3, left=0.06, right=0.93, bottom=0.09, top=0.93
+        )
+        self.ax = fig.add_subplot(grid[0, 0])
+        self.ax_t = fig.add_subplot(grid[0, 1])
+        self.ax_v = self.ax_t.twinx()
+        self.ax.set_aspect("equal", adjustable="datalim")
+        self.ax.set_xlabel("x (mm)")
+        self.ax.set_ylabel("y (mm)")
+        self.ax_t.set_xlabel("t (s)")
+        self.ax_t.set_ylabel("cross-track error eta_min (mm)", color="tab:red")
+        self.ax_v.set_ylabel("speed (mm/s)", color="tab:blue")
+        self.ax_t.set_title("tracking error and speed (green: avoiding)", y=1.0)
+        # Grid state lives in the axis' tick settings, so it survives reset().
+        self.ax.grid(True, alpha=0.3)
+        self.ax_t.grid(True, alpha=0.3)
+
+    def reset(self) -> None:
+        """Remove the last run's artists and limits; the axes, labels and ticks stay."""
+        for axes in (self.ax, self.ax_t, self.ax_v):
+            legend = axes.get_legend()
+            if legend is not None:
+                legend.remove()
+            for artist in [*axes.lines, *axes.patches, *axes.collections, *axes.texts]:
+                artist.remove()
+            axes.relim()  # no artists left: an empty data box, replaced by the next artist
+            axes.ignore_existing_data_limits = True
+        # The limits of a new axes, to be autoscaled to the next run's artists.
+        self.ax.set_xlim(0.0, 1.0, auto=True)
+        self.ax.set_ylim(0.0, 1.0, auto=True)
+        self.ax_t.set_xlim(0.0, 1.0, auto=True)
+        self.ax_t.set_ylim(0.0, 1.0, auto=True)
+        self.ax_v.set_ylim(0.0, 1.0, auto=True)
+
+
+def _canvas(width_px: int, height_px: int, dpi: int) -> _Canvas:
+    """The figure of the given pixel size, blank (plot_run resets it after each use)."""
+    key = (width_px, height_px, dpi)
+    canvas = _CANVASES.get(key)
+    if canvas is None:
+        canvas = _Canvas(width_px, height_px, dpi)
+        canvas.reset()  # new axes limits as the reused ones get them: identical figures
+        while len(_CANVASES) >= _CANVASES_MAX:
+            _CANVASES.pop(next(iter(_CANVASES)))
+        _CANVASES[key] = canvas
+    return canvas
 
 
 def plot_run(
@@ -179,12 +266,6 @@ def plot_run(
     mounts: Sequence[SonarMount] | None = None,
 ) -> Path:
     """Draw ``run`` (a RunData or a log path) into a PNG of exactly ``width_px`` x ``height_px``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.patches import Circle, Polygon
-
     if width_px < 200 or height_px < 150:
         raise ValueError(f"plot size {width_px}x{height_px} px is too small (min 200x150)")
     data = run if isinstance(run, RunData) else load_run(run)
@@ -193,81 +274,80 @@ def plot_run(
             mounts = sonar_mounts(data.robot_model)
         except (ImportError, ValueError):
             mounts = None
-    cycles = data.cycles
-    fig = plt.figure(figsize=(width_px / dpi, height_px / dpi), dpi=dpi)
-    try:
-        grid = fig.add_gridspec(
-            1, 2, width_ratios=(1.1, 1.0), wspace=0.3, left=0.06, right=0.93, bottom=0.09, top=0.93
-        )
-        ax = fig.add_subplot(grid[0, 0])
-        ax_t = fig.add_subplot(grid[0, 1])
-        x = _column(cycles, "x_mm")
-        y = _column(cycles, "y_mm")
-        modes = np.array([c.get("mode") for c in cycles], dtype=object)
-
-        for ob in data.obstacles:
-            face = "0.55" if ob.known else "tab:red"
-            label = "known obstacle" if ob.known else "unforeseen obstacle"
-            if ob.circle_mm is not None:
-                cx, cy, r = ob.circle_mm
-                patch: Any = Circle((cx, cy), r, facecolor=face, alpha=0.6, label=label)
-            else:
-                patch = Polygon(ob.points_mm, closed=True, facecolor=face, alpha=0.6, label=label)
-            ax.add_patch(patch)
-        if mounts:
-            hits = sonar_hits_mm(cycles, mounts)
-            if len(hits):
-                ax.scatter(hits[:, 0], hits[:, 1], s=2, c="tab:purple", alpha=0.08, lw=0)
-                ax.scatter([], [], s=8, c="tab:purple", alpha=0.4, label="sonar hits")
-        if data.reference:
-            ref = np.array(data.reference)
-            ax.plot(
-                ref[:, 0], ref[:, 1], "--", color="tab:blue", lw=1.2, label="reference", zorder=4
+    out = Path(out_path)
+    with _CANVAS_LOCK:
+        canvas = _canvas(width_px, height_px, dpi)
+        try:
+            _draw(canvas, data, title, mounts)
+            canvas.fig.savefig(
+                out, dpi=dpi, format="png", pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL}
             )
-        if len(cycles):
-            ax.plot(x, y, color="tab:orange", lw=1.6, label="driven")
-            for i, (a, b) in enumerate(_runs(modes == "avoid")):
-                lo, hi = max(a - 1, 0), b  # start at the last tracking point: no gap
-                ax.plot(
-                    x[lo:hi],
-                    y[lo:hi],
-                    color="tab:green",
-                    lw=3.0,
-                    label="avoiding" if i == 0 else "_nolegend_",
-                )
-            ax.plot(x[0], y[0], "o", color="black", ms=5, label="start")
-            stops = np.flatnonzero((modes == "stop") & (np.roll(modes, 1) != "stop"))
-            if len(stops):
-                ax.plot(x[stops], y[stops], "x", color="black", ms=8, mew=2, label="stop")
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.set_xlabel("x (mm)")
-        ax.set_ylabel("y (mm)")
-        ax.grid(True, alpha=0.3)
-        handles, labels = ax.get_legend_handles_labels()
-        unique = dict(zip(labels, handles, strict=True))
-        ax.legend(unique.values(), unique.keys(), loc="best", fontsize=8)
-        ax.set_title(title or Path(data.source).name + (" (recovered)" if data.recovered else ""))
-
-        t = _column(cycles, "t_s")
-        ax_t.set_xlabel("t (s)")
-        ax_t.set_ylabel("cross-track error eta_min (mm)", color="tab:red")
-        ax_v = ax_t.twinx()
-        ax_v.set_ylabel("speed (mm/s)", color="tab:blue")
-        if len(cycles):
-            ax_t.plot(t, _column(cycles, "eta_min_mm"), color="tab:red", lw=1.2)
-            ax_v.plot(t, _column(cycles, "v_mm_s"), color="tab:blue", lw=1.0, label="measured")
-            ax_v.plot(
-                t, _column(cycles, "cmd_vel_mm_s"), color="tab:blue", lw=0.8, ls=":", label="cmd"
-            )
-            ax_v.legend(loc="upper right", fontsize=8)
-            for a, b in _runs(modes == "avoid"):
-                ax_t.axvspan(t[a], t[min(b, len(t) - 1)], color="tab:green", alpha=0.15, lw=0)
-        else:
-            ax_t.text(0.5, 0.5, "no cycles in this log", ha="center", transform=ax_t.transAxes)
-        ax_t.grid(True, alpha=0.3)
-        ax_t.set_title("tracking error and speed (green: avoiding)")
-        out = Path(out_path)
-        fig.savefig(out, dpi=dpi, format="png")
-    finally:
-        plt.close(fig)
+        finally:
+            canvas.reset()  # drop the run's artists (and their arrays) now
     return out
+
+
+def _draw(
+    canvas: _Canvas, data: RunData, title: str | None, mounts: Sequence[SonarMount] | None
+) -> None:
+    """The run's artists on the blank panels of ``canvas``."""
+    from matplotlib.patches import Circle, Polygon
+
+    cycles = data.cycles
+    ax, ax_t, ax_v = canvas.ax, canvas.ax_t, canvas.ax_v
+    x = _column(cycles, "x_mm")
+    y = _column(cycles, "y_mm")
+    modes = np.array([c.get("mode") for c in cycles], dtype=object)
+    avoid_runs = _runs(modes == "avoid")
+
+    for ob in data.obstacles:
+        face = "0.55" if ob.known else "tab:red"
+        label = "known obstacle" if ob.known else "unforeseen obstacle"
+        if ob.circle_mm is not None:
+            cx, cy, r = ob.circle_mm
+            patch: Any = Circle((cx, cy), r, facecolor=face, alpha=0.6, label=label)
+        else:
+            patch = Polygon(ob.points_mm, closed=True, facecolor=face, alpha=0.6, label=label)
+        ax.add_patch(patch)
+    if mounts:
+        hits = sonar_hits_mm(cycles, mounts)
+        if len(hits):
+            ax.scatter(hits[:, 0], hits[:, 1], s=2, c="tab:purple", alpha=0.08, lw=0)
+            ax.scatter([], [], s=8, c="tab:purple", alpha=0.4, label="sonar hits")
+    if data.reference:
+        ref = np.array(data.reference)
+        ax.plot(ref[:, 0], ref[:, 1], "--", color="tab:blue", lw=1.2, label="reference", zorder=4)
+    if len(cycles):
+        ax.plot(x, y, color="tab:orange", lw=1.6, label="driven")
+        for i, (a, b) in enumerate(avoid_runs):
+            lo, hi = max(a - 1, 0), b  # start at the last tracking point: no gap
+            ax.plot(
+                x[lo:hi],
+                y[lo:hi],
+                color="tab:green",
+                lw=3.0,
+                label="avoiding" if i == 0 else "_nolegend_",
+            )
+        ax.plot(x[0], y[0], "o", color="black", ms=5, label="start")
+        stops = np.flatnonzero((modes == "stop") & (np.roll(modes, 1) != "stop"))
+        if len(stops):
+            ax.plot(x[stops], y[stops], "x", color="black", ms=8, mew=2, label="stop")
+    handles, labels = ax.get_legend_handles_labels()
+    unique = dict(zip(labels, handles, strict=True))
+    ax.legend(unique.values(), unique.keys(), loc="best", fontsize=8)
+    # y given: the title sits where automatic placement puts it (no ticks on top), without a
+    # tight-bbox computation of the axes at every draw.
+    ax.set_title(
+        title or Path(data.source).name + (" (recovered)" if data.recovered else ""), y=1.0
+    )
+
+    t = _column(cycles, "t_s")
+    if len(cycles):
+        ax_t.plot(t, _column(cycles, "eta_min_mm"), color="tab:red", lw=1.2)
+        ax_v.plot(t, _column(cycles, "v_mm_s"), color="tab:blue", lw=1.0, label="measured")
+        ax_v.plot(t, _column(cycles, "cmd_vel_mm_s"), color="tab:blue", lw=0.8, ls=":", label="cmd")
+        ax_v.legend(loc="upper right", fontsize=8)
+        for a, b in avoid_runs:
+            ax_t.axvspan(t[a], t[min(b, len(t) - 1)], color="tab:green", alpha=0.15, lw=0)
+    else:
+        ax_t.text(0.5, 0.5, "no cycles in this log", ha="center", transform=ax_t.transAxes)

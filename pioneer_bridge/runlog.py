@@ -240,13 +240,17 @@ def _finite(value: Any) -> Any:
     return value
 
 
+# One encoder for every message: json.dumps with options builds a new JSONEncoder per call,
+# a measurable part of a cycle's cost (benchmarks/bench_runlog.py). Same output as
+# json.dumps(message, allow_nan=False, separators=(",", ":"), default=_json_default).
+_ENCODER = json.JSONEncoder(allow_nan=False, separators=(",", ":"), default=_json_default)
+
+
 def _dumps(message: Any) -> bytes:
     try:
-        text = json.dumps(message, allow_nan=False, separators=(",", ":"), default=_json_default)
+        text = _ENCODER.encode(message)
     except ValueError:
-        text = json.dumps(
-            _finite(message), allow_nan=False, separators=(",", ":"), default=_json_default
-        )
+        text = _ENCODER.encode(_finite(message))
     return text.encode()
 
 
@@ -462,16 +466,19 @@ class RunLog:
             raise ValueError(f"cycle record: {exc}") from None
         file = self._before_write(log_time_ns)
         file.add("/pioneer/cycle", log_time_ns, data)
-        file.add(
-            "/pioneer/pose",
-            log_time_ns,
-            _dumps(fg.pose_in_frame(log_time_ns, WORLD_FRAME, x_mm, y_mm, th_rad)),
-        )
-        file.add(
-            "/tf",
-            log_time_ns,
-            _dumps(fg.frame_transform(log_time_ns, WORLD_FRAME, ROBOT_FRAME, x_mm, y_mm, th_rad)),
-        )
+        if math.isfinite(x_mm) and math.isfinite(y_mm) and math.isfinite(th_rad):
+            # The usual case, written straight to JSON text (same bytes as the builders'
+            # dicts encoded, tests/logs/test_foxglove_json.py): half the cost of building and
+            # encoding the dicts.
+            pose = fg.pose_in_frame_json(log_time_ns, WORLD_FRAME, x_mm, y_mm, th_rad)
+            tf = fg.frame_transform_json(log_time_ns, WORLD_FRAME, ROBOT_FRAME, x_mm, y_mm, th_rad)
+        else:
+            pose = _dumps(fg.pose_in_frame(log_time_ns, WORLD_FRAME, x_mm, y_mm, th_rad))
+            tf = _dumps(
+                fg.frame_transform(log_time_ns, WORLD_FRAME, ROBOT_FRAME, x_mm, y_mm, th_rad)
+            )
+        file.add("/pioneer/pose", log_time_ns, pose)
+        file.add("/tf", log_time_ns, tf)
         if self._sonar_geometry:
             self._write_sonar(file, log_time_ns, record["sonar_mm"])
         if math.isfinite(x_mm) and math.isfinite(y_mm):
