@@ -1,0 +1,134 @@
+"""`pioneer-bridge bench`: choose the scenarios, run them, write results.json, print the table.
+
+Exit codes: 0 every run ran (goals met or not: the benchmark reports, it does not judge),
+1 some run failed to run (its error is printed), 2 bad arguments or a bad world file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from pioneer_bridge.bench.controllers import parse_controllers
+from pioneer_bridge.bench.jobs import Job, JobResult
+from pioneer_bridge.bench.pool import Progress, default_workers, run_jobs
+from pioneer_bridge.bench.report import (
+    format_table,
+    shortfalls,
+    summarize,
+    write_details,
+    write_results,
+)
+from pioneer_bridge.bench.suites import Scenario, paper_suite, random_suite, user_suite
+
+
+def _worlds(args: argparse.Namespace) -> list[str]:
+    out: list[str] = []
+    for group in args.world or []:
+        out.extend(group if isinstance(group, list) else [group])
+    return out
+
+
+def choose_scenarios(args: argparse.Namespace, out_dir: Path) -> list[Scenario]:
+    """The suite the arguments name (paper by default), plus any --world files."""
+    worlds = _worlds(args)
+    suite = args.suite or (None if worlds else "paper")
+    scenarios: list[Scenario] = []
+    if suite == "paper":
+        scenarios += paper_suite()
+    elif suite == "random":
+        if args.n < 1:
+            raise ValueError(f"--n must be at least 1, got {args.n}")
+        scenarios += random_suite(args.seed, args.n, out_dir)
+    scenarios += user_suite(worlds)
+    # Output files are named after scenarios: make every name unique.
+    seen: set[str] = set()
+    unique: list[Scenario] = []
+    for sc in scenarios:
+        name, k = sc.name, 2
+        while name in seen:
+            name, k = f"{sc.name}-{k}", k + 1
+        seen.add(name)
+        unique.append(Scenario(name, sc.world_path))
+    return unique
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run the benchmark (see the module docstring for exit codes)."""
+    out_dir = Path(args.out)
+    if args.perf:
+        from pioneer_bridge.bench.perf import run_perf
+
+        code: int = run_perf(out_dir)
+        return code
+    try:
+        controllers = parse_controllers(args.controllers)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        scenarios = choose_scenarios(args, out_dir)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"pioneer-bridge bench: {exc}", file=sys.stderr)
+        return 2
+    t0 = time.perf_counter()
+    if args.hil:
+        from pioneer_bridge.bench.hil import run_hil
+
+        results = run_hil(scenarios, controllers, out_dir, speed=args.speed, plot=args.plots)
+    else:
+        jobs = [
+            Job(
+                index=i * len(controllers) + j,
+                scenario=sc.name,
+                world_path=str(sc.world_path),
+                controller=name,
+                out_dir=str(out_dir),
+                write_log=not args.no_logs,
+                plot=args.plots,
+                sonar_cones=args.sonar_cones,
+            )
+            for i, sc in enumerate(scenarios)
+            for j, name in enumerate(controllers)
+        ]
+        workers = args.jobs or default_workers()
+        progress = Progress(len(jobs)) if len(jobs) > 1 else None
+        results = run_jobs(jobs, workers, progress, batch_size=args.batch)
+    wall = time.perf_counter() - t0
+    return report(results, out_dir, wall, args)
+
+
+def report(results: list[JobResult], out_dir: Path, wall_s: float, args: argparse.Namespace) -> int:
+    """Write results.json, print the table and the runs missing the goals."""
+    rows = [r.row for r in results]
+    path = write_results(out_dir / "results.json", rows)
+    errors: dict[str, int] = {}
+    for r in results:
+        if r.error:
+            errors[r.row["controller"]] = errors.get(r.row["controller"], 0) + 1
+            print(f"error: {r.row['scenario']} / {r.row['controller']}: {r.error}", file=sys.stderr)
+    write_details(out_dir / "details.json", results)
+    accel: dict[str, list[float]] = {}
+    for r in results:
+        if r.metrics is not None:
+            accel.setdefault(r.row["controller"], []).append(r.metrics.mean_abs_accel_mm_s2)
+    mean_accel = {k: sum(v) / len(v) for k, v in accel.items() if v}
+    print(format_table(summarize(rows, errors, mean_accel)))
+    mode = "hil" if args.hil else "in-process"
+    cycles = sum(r.cycles for r in results)
+    print(f"\n{len(results)} runs ({mode}), {cycles} cycles, wall {wall_s:.1f} s; results: {path}")
+    for name in dict.fromkeys(r.row["controller"] for r in results):
+        if name == "pure-pursuit":
+            continue  # the baseline stops at obstacles by design; its misses are expected
+        misses = []
+        for r in results:
+            if r.row["controller"] != name or r.error:
+                continue
+            why = shortfalls(r.row, r.metrics.rejoined if r.metrics else True)
+            if why:
+                misses.append(f"  {r.row['scenario']}: {', '.join(why)} [{r.end_reason}]")
+        if misses:
+            print(f"\n{name}: {len(misses)} run(s) miss the goals:")
+            print("\n".join(misses[:40]))
+            if len(misses) > 40:
+                print(f"  ... and {len(misses) - 40} more (see results.json)")
+    return 1 if errors else 0

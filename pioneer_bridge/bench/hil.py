@@ -1,0 +1,333 @@
+"""--hil: the real daemon against the emulator over TCP, as a user would run them.
+
+For each scenario and fuzzy controller, two processes are started:
+
+    pioneer-sim --world W --tcp 127.0.0.1:0 --speed K --truth-log DIR/<run>.truth.mcap
+    pioneer-bridge run --config EMPTY.toml --connect tcp://127.0.0.1:PORT --world W
+                       --controller default|paper --log-dir TMP --until-done
+
+(the port is the one pioneer-sim prints on its ready line; the empty configuration file keeps
+the daemon on its defaults whatever configuration the machine has). The daemon ends the run
+itself when the path is done; a run that has not ended within its time limit (simulated) is
+stopped with SIGINT, which the daemon handles as a clean shutdown (robot stopped, log closed).
+The daemon's MCAP log becomes DIR/<scenario>-<controller>.mcap and the same metrics are
+computed from it:
+
+- poses, speed and mode from the daemon's ``/pioneer/cycle`` (its odometry in the world frame;
+  the emulator's odometry is noise-free unless asked, so this is the true pose to within the
+  SIP's quantisation); time is the SIP count x 100 ms of simulated time (the emulator's SIP
+  period is simulated time, and the daemon's ``t_s`` is host time, K times slower);
+- contacts from the emulator's truth log (``/sim/truth`` contact flag: onsets per obstacle),
+  which is the ground truth, whatever the daemon believed.
+
+pure-pursuit is an in-process baseline only (the daemon runs the fuzzy navigator), so it is
+skipped here with a note.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import selectors
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pioneer_bridge.bench.controllers import CONFIG_OF, build_reference
+from pioneer_bridge.bench.jobs import JobResult, body_of, failed_row, meets_goals
+from pioneer_bridge.bench.metrics import RunTrace, compute_metrics
+from pioneer_bridge.bench.pool import Progress
+from pioneer_bridge.bench.runner import CYCLE_S, reference_array, time_limit_for
+from pioneer_bridge.bench.suites import Scenario
+from sim.world import load_world
+
+READY_TIMEOUT_S = 20.0
+
+
+class HilError(RuntimeError):
+    """A HIL run could not be carried out (names the process and what it said)."""
+
+
+def _command(script: str, module_main: str) -> list[str]:
+    """The console script next to this interpreter, else ``python -c`` on its main()."""
+    exe = Path(sys.executable).parent / script
+    if exe.exists():
+        return [str(exe)]
+    found = shutil.which(script)
+    if found:
+        return [found]
+    module, func = module_main.split(":")
+    return [sys.executable, "-c", f"import sys; from {module} import {func}; sys.exit({func}())"]
+
+
+def sim_command() -> list[str]:
+    """How to start ``pioneer-sim``."""
+    return _command("pioneer-sim", "sim.cli:main")
+
+
+def bridge_command() -> list[str]:
+    """How to start ``pioneer-bridge``."""
+    return _command("pioneer-bridge", "pioneer_bridge.cli:main")
+
+
+def _read_ready_line(proc: subprocess.Popen[str], timeout_s: float) -> str:
+    assert proc.stdout is not None
+    sel = selectors.DefaultSelector()
+    sel.register(proc.stdout, selectors.EVENT_READ)
+    deadline = time.monotonic() + timeout_s
+    try:
+        while time.monotonic() < deadline:
+            if not sel.select(timeout=max(0.0, deadline - time.monotonic())):
+                continue
+            line = proc.stdout.readline()
+            if not line:
+                break
+            if line.startswith("pioneer-sim ready"):
+                return line.strip()
+    finally:
+        sel.close()
+    raise HilError(f"pioneer-sim printed no ready line within {timeout_s:g} s")
+
+
+def _stop(proc: subprocess.Popen[Any], timeout_s: float = 5.0) -> int | None:
+    """SIGINT (clean shutdown), then SIGKILL if it does not exit in time; the exit code."""
+    if proc.poll() is None:
+        with contextlib.suppress(ProcessLookupError):
+            proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.returncode
+
+
+@dataclass(frozen=True, slots=True)
+class HilRun:
+    """The files and facts of one finished HIL run."""
+
+    daemon_log: Path
+    truth_log: Path
+    daemon_exit: int | None
+    timed_out: bool
+    wall_s: float
+
+
+def run_processes(
+    world_path: Path,
+    config_name: str,
+    out_stem: Path,
+    speed: float,
+    limit_s: float,
+) -> HilRun:
+    """Start the emulator and the daemon, wait for the daemon to finish, collect the logs."""
+    truth = out_stem.with_suffix(".truth.mcap")
+    truth.unlink(missing_ok=True)
+    sim_cmd = [
+        *sim_command(),
+        "--world",
+        str(world_path),
+        "--tcp",
+        "127.0.0.1:0",
+        "--speed",
+        f"{speed:g}",
+        "--truth-log",
+        str(truth),
+    ]
+    t0 = time.perf_counter()
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    sim = subprocess.Popen(
+        sim_cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env
+    )
+    try:
+        ready = _read_ready_line(sim, READY_TIMEOUT_S)
+        address = ready.split()[-1]
+        with tempfile.TemporaryDirectory(prefix="bench-hil-") as tmp:
+            # An empty configuration: the daemon's defaults, whatever the machine has installed.
+            config = Path(tmp) / "bench-config.toml"
+            config.write_text("# pioneer-bridge bench --hil: daemon defaults\n", encoding="utf-8")
+            daemon_cmd = [
+                *bridge_command(),
+                "run",
+                "--config",
+                str(config),
+                "--connect",
+                f"tcp://{address}",
+                "--world",
+                str(world_path),
+                "--controller",
+                config_name,
+                "--log-dir",
+                tmp,
+                "--until-done",
+            ]
+            daemon = subprocess.Popen(
+                daemon_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env
+            )
+            timed_out = False
+            try:
+                daemon.wait(timeout=limit_s / speed + 15.0)
+            except subprocess.TimeoutExpired:
+                timed_out = True
+            code = _stop(daemon)
+            err = daemon.stderr.read() if daemon.stderr else ""
+            logs = sorted(Path(tmp).glob("*.mcap"))
+            if not logs:
+                tail = err.strip().splitlines()[-3:]
+                raise HilError(f"the daemon (exit {code}) wrote no log: {' | '.join(tail)}")
+            dest = out_stem.with_suffix(".mcap")
+            dest.unlink(missing_ok=True)
+            shutil.copyfile(logs[0], dest)
+    finally:
+        _stop(sim)
+    return HilRun(dest, truth, code, timed_out, time.perf_counter() - t0)
+
+
+def read_topic(path: Path, topic: str) -> list[dict[str, Any]]:
+    """Every JSON message of one topic, in log-time order (a log without footer is recovered)."""
+    from mcap.reader import make_reader
+
+    from pioneer_bridge.recover import has_footer, recover_bytes
+
+    data = path.read_bytes()
+    if not has_footer(path):
+        data, _ = recover_bytes(data)
+    import io
+
+    reader = make_reader(io.BytesIO(data))
+    return [
+        json.loads(m.data) for _, _, m in reader.iter_messages(topics=[topic], log_time_order=True)
+    ]
+
+
+def trace_from_cycles(cycles: Sequence[dict[str, Any]]) -> RunTrace:
+    """The metrics' trace from the daemon's cycles (time = SIP count x 100 ms simulated)."""
+    n = len(cycles)
+    if n == 0:
+        raise HilError("the daemon's log has no /pioneer/cycle message")
+    return RunTrace(
+        np.arange(n, dtype=np.float64) * CYCLE_S,
+        np.array([float(c["x_mm"]) for c in cycles]),
+        np.array([float(c["y_mm"]) for c in cycles]),
+        np.radians(np.array([float(c["th_deg"]) for c in cycles])),
+        np.array([float(c["v_mm_s"]) for c in cycles]),
+        tuple(str(c["mode"]) for c in cycles),
+    )
+
+
+def truth_contacts(samples: Sequence[dict[str, Any]]) -> int:
+    """Contact onsets in the emulator's truth log (a new obstacle or a new touch)."""
+    count = 0
+    prev: Any = None
+    for s in samples:
+        now = s.get("contact_obstacle") if s.get("contact") else None
+        if now is not None and now != prev:
+            count += 1
+        prev = now
+    return count
+
+
+def run_hil_one(
+    scenario: Scenario, controller: str, out_dir: Path, speed: float, plot: str, index: int
+) -> JobResult:
+    """One scenario with one fuzzy controller through real bytes."""
+    t0 = time.perf_counter()
+    world = load_world(scenario.world_path)
+    reference = reference_array(build_reference(world, CONFIG_OF[controller]))
+    limit_s = time_limit_for(reference)
+    stem = out_dir / f"{scenario.name}-{controller}"
+    run = run_processes(scenario.world_path, CONFIG_OF[controller], stem, speed, limit_s)
+    cycles = read_topic(run.daemon_log, "/pioneer/cycle")
+    logged_ref = read_topic(run.daemon_log, "/pioneer/reference")
+    if logged_ref:  # the reference the daemon actually followed
+        reference = np.asarray(logged_ref[-1]["points"], dtype=float)
+    trace = trace_from_cycles(cycles)
+    metrics = compute_metrics(
+        trace, reference, world.obstacles, time_limit_s=limit_s, body=body_of(world)
+    )
+    truth = read_topic(run.truth_log, "/sim/truth") if run.truth_log.exists() else []
+    if truth:
+        from dataclasses import replace
+
+        metrics = replace(metrics, contacts=truth_contacts(truth))
+    row = metrics.result_row(scenario.name, controller)
+    png = None
+    if plot == "all" or (plot == "failures" and not meets_goals(metrics)):
+        from pioneer_bridge.plot import plot_run
+
+        png = str(
+            plot_run(
+                run.daemon_log,
+                stem.with_suffix(".png"),
+                width_px=1200,
+                height_px=600,
+                title=f"{scenario.name} - {controller} (hil)",
+            )
+        )
+    if run.timed_out:
+        reason = "time limit (daemon stopped with SIGINT)"
+    else:
+        reason = f"daemon exit {run.daemon_exit}"
+    return JobResult(
+        index,
+        row,
+        metrics,
+        reason,
+        len(cycles),
+        time.perf_counter() - t0,
+        metrics.contacts,
+        str(run.daemon_log),
+        png,
+    )
+
+
+def run_hil(
+    scenarios: Sequence[Scenario],
+    controllers: Sequence[str],
+    out_dir: Path,
+    speed: float = 20.0,
+    plot: str = "all",
+) -> list[JobResult]:
+    """Every scenario with every fuzzy controller, one HIL run at a time."""
+    fuzzy = [c for c in controllers if c != "pure-pursuit"]
+    if len(fuzzy) != len(controllers):
+        print(
+            "--hil: pure-pursuit runs in-process only (the daemon runs the fuzzy navigator); "
+            "skipped",
+            file=sys.stderr,
+        )
+    pairs = [(s, c) for s in scenarios for c in fuzzy]
+    progress = Progress(len(pairs), label="hil runs") if len(pairs) > 1 else None
+    results: list[JobResult] = []
+    for i, (scenario, controller) in enumerate(pairs):
+        t0 = time.perf_counter()
+        try:
+            results.append(run_hil_one(scenario, controller, out_dir, speed, plot, i))
+        except Exception as exc:  # one broken run must not end the suite
+            results.append(
+                JobResult(
+                    i,
+                    failed_row(scenario.name, controller),
+                    None,
+                    "error",
+                    0,
+                    time.perf_counter() - t0,
+                    0,
+                    None,
+                    None,
+                    error=f"{type(exc).__name__}: {exc}",
+                )
+            )
+        if progress:
+            progress.advance()
+    return results

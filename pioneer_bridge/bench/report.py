@@ -1,0 +1,227 @@
+"""results.json, the per-controller table, and the list of runs that miss the goals.
+
+The table aggregates the results.json rows only, so anyone can recompute it from the file:
+
+- completion: completed runs / runs; contacts: sum of contact episodes (and runs with any);
+- avoidance: sum of avoided / sum of encountered unforeseen obstacles;
+- RMS: mean over runs of the free-stretch RMS (the worst run beside it), max: the largest max;
+- %: 100 x mean RMS / 511 mm; rejoin: the worst run's worst episode; clearance: the smallest;
+- time: mean time over completed runs; switches/m: mean over runs;
+- abs dv/dt: mean over runs of the mean |dv/dt| in mm/s^2 (from details.json, not results.json).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from pioneer_bridge.bench.metrics import BODY_LENGTH_MM, RESULT_KEYS
+
+GOAL_RMS_MM = 25.0
+GOAL_REJOIN_MM = 1500.0
+
+
+def _finite_or_none(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def write_results(path: Path, rows: Sequence[dict[str, Any]]) -> Path:
+    """DIR/results.json: a list of rows with exactly :data:`RESULT_KEYS`."""
+    clean = []
+    for row in rows:
+        if tuple(row) != RESULT_KEYS:
+            raise ValueError(f"results row for {row.get('scenario')!r} has keys {list(row)}")
+        clean.append({k: _finite_or_none(v) for k, v in row.items()})
+    path.write_text(json.dumps(clean, indent=1) + "\n", encoding="utf-8")
+    return path
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerSummary:
+    """One table row: a controller's aggregates over a suite."""
+
+    controller: str
+    runs: int
+    completed: int
+    contacts: int
+    runs_with_contact: int
+    encountered: int
+    avoided: int
+    rms_mean_mm: float | None
+    rms_worst_mm: float | None
+    max_mm: float | None
+    rejoin_worst_mm: float | None
+    min_clearance_mm: float | None
+    time_mean_s: float | None
+    switches_per_m: float | None
+    errors: int
+    accel_mm_s2: float | None = None
+
+    @property
+    def avoidance_rate(self) -> float | None:
+        """Avoided / encountered over the suite."""
+        return self.avoided / self.encountered if self.encountered else None
+
+    @property
+    def tracking_error_pct(self) -> float | None:
+        """100 x mean RMS / body length."""
+        return None if self.rms_mean_mm is None else 100.0 * self.rms_mean_mm / BODY_LENGTH_MM
+
+
+def _vals(rows: Iterable[dict[str, Any]], key: str) -> list[float]:
+    return [float(r[key]) for r in rows if r.get(key) is not None]
+
+
+def summarize(
+    rows: Sequence[dict[str, Any]],
+    errors: dict[str, int] | None = None,
+    accel: dict[str, float] | None = None,
+) -> list[ControllerSummary]:
+    """One summary per controller, in first-seen order (``accel``: mean |dv/dt| per controller,
+    which is not a results.json key)."""
+    order: list[str] = []
+    for r in rows:
+        if r["controller"] not in order:
+            order.append(r["controller"])
+    out = []
+    for name in order:
+        mine = [r for r in rows if r["controller"] == name]
+        rms = _vals(mine, "rms_mm")
+        done = [r for r in mine if r["completed"]]
+        times = _vals(done, "time_s")
+        sw = _vals(mine, "switches_per_m")
+        out.append(
+            ControllerSummary(
+                controller=name,
+                runs=len(mine),
+                completed=len(done),
+                contacts=int(sum(_vals(mine, "contacts"))),
+                runs_with_contact=sum(1 for r in mine if (r.get("contacts") or 0) > 0),
+                encountered=int(sum(_vals(mine, "encountered"))),
+                avoided=int(sum(_vals(mine, "avoided"))),
+                rms_mean_mm=sum(rms) / len(rms) if rms else None,
+                rms_worst_mm=max(rms) if rms else None,
+                max_mm=max(_vals(mine, "max_mm"), default=None),
+                rejoin_worst_mm=max(_vals(mine, "rejoin_mm"), default=None),
+                min_clearance_mm=min(_vals(mine, "min_clearance_mm"), default=None),
+                time_mean_s=sum(times) / len(times) if times else None,
+                switches_per_m=sum(sw) / len(sw) if sw else None,
+                errors=(errors or {}).get(name, 0),
+                accel_mm_s2=(accel or {}).get(name),
+            )
+        )
+    return out
+
+
+def _f(value: float | None, fmt: str) -> str:
+    return "n/a" if value is None else format(value, fmt)
+
+
+TABLE_HEADER = (
+    "controller",
+    "complete",
+    "contacts",
+    "avoided",
+    "RMS mm (worst)",
+    "max mm",
+    "err %",
+    "rejoin mm",
+    "clear mm",
+    "time s",
+    "sw/m",
+    "abs dv/dt",
+)
+
+
+def table_rows(summaries: Sequence[ControllerSummary]) -> list[tuple[str, ...]]:
+    """The table's cells, one tuple per controller."""
+    out: list[tuple[str, ...]] = []
+    for s in summaries:
+        rate = s.avoidance_rate
+        avoided = "n/a" if rate is None else f"{100 * rate:.0f} % ({s.avoided}/{s.encountered})"
+        out.append(
+            (
+                s.controller,
+                f"{100 * s.completed / s.runs:.0f} % ({s.completed}/{s.runs})" if s.runs else "n/a",
+                f"{s.contacts} in {s.runs_with_contact}",
+                avoided,
+                f"{_f(s.rms_mean_mm, '.1f')} ({_f(s.rms_worst_mm, '.1f')})",
+                _f(s.max_mm, ".0f"),
+                _f(s.tracking_error_pct, ".1f"),
+                _f(s.rejoin_worst_mm, ".0f"),
+                _f(s.min_clearance_mm, ".0f"),
+                _f(s.time_mean_s, ".1f"),
+                _f(s.switches_per_m, ".2f"),
+                _f(s.accel_mm_s2, ".0f"),
+            )
+        )
+    return out
+
+
+def format_table(summaries: Sequence[ControllerSummary], markdown: bool = False) -> str:
+    """The terminal table (or a Markdown table for the notes)."""
+    rows = [TABLE_HEADER, *table_rows(summaries)]
+    if markdown:
+        lines = ["| " + " | ".join(rows[0]) + " |", "|" + "---|" * len(rows[0])]
+        lines += ["| " + " | ".join(r) + " |" for r in rows[1:]]
+        return "\n".join(lines)
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    fmt = "  ".join(f"{{:<{w}}}" for w in widths)
+    lines = [fmt.format(*rows[0]), fmt.format(*("-" * w for w in widths))]
+    lines += [fmt.format(*r) for r in rows[1:]]
+    return "\n".join(lines)
+
+
+def shortfalls(row: dict[str, Any], rejoined: bool = True) -> list[str]:
+    """How one run misses the issue's goals (empty when it meets them all)."""
+    out = []
+    if not row["completed"]:
+        out.append("not completed")
+    if row.get("contacts"):
+        out.append(f"{row['contacts']} contact(s)")
+    rate = row.get("avoidance_rate")
+    if rate is not None and rate < 1.0:
+        out.append(f"avoided {row['avoided']}/{row['encountered']}")
+    rms = row.get("rms_mm")
+    if rms is not None and rms > GOAL_RMS_MM:
+        out.append(f"RMS {rms:.1f} mm > {GOAL_RMS_MM:g}")
+    rejoin = row.get("rejoin_mm")
+    if not rejoined:
+        out.append("never rejoined after an avoidance")
+    elif rejoin is not None and rejoin > GOAL_REJOIN_MM:
+        out.append(f"rejoin {rejoin:.0f} mm > {GOAL_REJOIN_MM:g}")
+    return out
+
+
+def write_details(path: Path, results: Sequence[Any]) -> Path:
+    """DIR/details.json: per run, what results.json leaves out (end reason, rejoined, files)."""
+    out = []
+    for r in results:
+        m = r.metrics
+        out.append(
+            {
+                "scenario": r.row["scenario"],
+                "controller": r.row["controller"],
+                "end_reason": r.end_reason,
+                "error": r.error,
+                "cycles": r.cycles,
+                "wall_s": round(r.wall_s, 3),
+                "emulator_contacts": r.sim_contacts,
+                "rejoined": None if m is None else m.rejoined,
+                "distance_m": None if m is None else round(m.distance_m, 3),
+                "free_cycles": None if m is None else m.free_cycles,
+                "mean_abs_accel_mm_s2": None
+                if m is None
+                else _finite_or_none(m.mean_abs_accel_mm_s2),
+                "log": r.log_path,
+                "figure": r.png_path,
+            }
+        )
+    path.write_text(json.dumps(out, indent=1) + "\n", encoding="utf-8")
+    return path

@@ -1,0 +1,85 @@
+"""`pioneer-bridge bench`: the navigation benchmark (paper and random suites, three controllers).
+
+The verb is a thin parser over `pioneer_bridge.bench.cli`; the work is in that package.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Register the `bench` verb and its options."""
+    parser: argparse.ArgumentParser = subparsers.add_parser(
+        "bench",
+        help="run the navigation benchmark (paper or random suite, several controllers)",
+        description=(
+            "Run the navigation benchmark: every scenario of a suite with every chosen controller, "
+            "in-process (lockstep with the emulator's robot model) or --hil (daemon against "
+            "pioneer-sim over TCP). Writes DIR/results.json, one MCAP log and one PNG per "
+            "scenario and controller, and prints a table with one row per controller."
+        ),
+    )
+    parser.add_argument(
+        "--suite",
+        choices=("paper", "random"),
+        default=None,
+        help="scenario suite (default: paper, unless --world is given)",
+    )
+    parser.add_argument("--n", type=int, default=20, help="number of random scenarios (default 20)")
+    parser.add_argument("--seed", type=int, default=1, help="seed of the random suite (default 1)")
+    parser.add_argument(
+        "--world",
+        action="append",
+        default=[],
+        metavar="FILE",
+        nargs="+",
+        help="world file(s) to run (the emulator's TOML format); may be repeated",
+    )
+    parser.add_argument(
+        "--controllers",
+        default="fuzzy,fuzzy-paper,pure-pursuit",
+        help="comma-separated controllers (default: fuzzy,fuzzy-paper,pure-pursuit)",
+    )
+    parser.add_argument(
+        "--hil",
+        action="store_true",
+        help="hardware in the loop: run pioneer-sim and pioneer-bridge run over TCP",
+    )
+    parser.add_argument(
+        "--speed", type=float, default=20.0, help="--hil only: emulator time scale (default 20)"
+    )
+    parser.add_argument("--out", default="bench-out", metavar="DIR", help="output directory")
+    parser.add_argument(
+        "--jobs", type=int, default=0, help="worker processes (default: one per core)"
+    )
+    parser.add_argument(
+        "--batch",
+        type=int,
+        default=16,
+        help="runs stepped in lockstep per worker, sharing one batched fuzzy evaluation (16)",
+    )
+    parser.add_argument(
+        "--plots",
+        choices=("all", "failures", "none"),
+        default="all",
+        help="which runs get a PNG figure (default all)",
+    )
+    parser.add_argument("--no-logs", action="store_true", help="do not write the MCAP logs")
+    parser.add_argument(
+        "--sonar-cones",
+        action="store_true",
+        help="also log the Foxglove sonar-cone scene (about 4x the logging cost)",
+    )
+    parser.add_argument(
+        "--perf", action="store_true", help="print the performance table instead of a suite run"
+    )
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the benchmark as the parsed arguments say; return the exit code."""
+    from pioneer_bridge.bench.cli import main
+
+    return main(args)
