@@ -1,0 +1,38 @@
+"""`pioneer-bridge ctl`: talk to a running daemon over its control socket."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]
+               ) -> argparse.ArgumentParser:
+    """Register the `ctl` verb and its sub-commands."""
+    parser = subparsers.add_parser(
+        "ctl", help="control a running daemon (status, stop, resume, path, goto)",
+        description="Send one request to a running daemon over its Unix control socket and "
+                    "print the JSON reply. Exit 1 if the daemon answers with an error, 2 if "
+                    "it cannot be reached.")
+    parser.add_argument("--socket", type=Path, default=None, metavar="PATH",
+                        help="control socket (default: from the configuration file, else "
+                             "/run/pioneer-bridge/control.sock)")
+    parser.add_argument("--config", type=Path, default=None, metavar="FILE",
+                        help="configuration file to read the socket path from")
+    verbs = parser.add_subparsers(dest="ctl_verb", required=True, metavar="REQUEST")
+    verbs.add_parser("status", help="link state, mode, pose, progress, latency, counters")
+    verbs.add_parser("stop", help="stop the robot (VEL 0, RVEL 0) until resume")
+    verbs.add_parser("resume", help="resume following the path")
+    path = verbs.add_parser("path", help="load a new path (world file or CSV) and follow it")
+    path.add_argument("file", type=Path, metavar="FILE")
+    goto = verbs.add_parser("goto", help="plan around the known obstacles to X Y (mm)")
+    goto.add_argument("x_mm", type=float, metavar="X")
+    goto.add_argument("y_mm", type=float, metavar="Y")
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
+    """Send the request and print the reply."""
+    from pioneer_bridge.ctlsocket import client_main
+
+    return client_main(args)

@@ -1,0 +1,522 @@
+"""The daemon's life: start-up checks, the reconnect loop, signals, the control socket, the log.
+
+`main_from_args` is `pioneer-bridge run`: it loads the configuration and the path (any problem:
+a message naming the file and key, exit 2, nothing started), then runs `Daemon` under asyncio:
+
+- connect (`pioneer_bridge.link`), run a `Session` until it fails, reconnect with backoff;
+- one MCAP log per run through LOGS' `RunLog` (opened at the first connect, when the robot model
+  is known), after recovering unfinished logs of the log directory;
+- systemd: READY=1 after the first SIP, WATCHDOG=1 only from healthy control cycles, STOPPING=1
+  on shutdown (LOGS' `sdnotify`);
+- SIGINT/SIGTERM: VEL 0, RVEL 0, ENABLE 0, SONAR 0, CLOSE, finish the log, exit 0.
+
+Exit codes: 0 (signal, or --until-done and the path completed), 1 (--until-done and the run ended
+otherwise: link lost for good, e-stop, no path), 2 (bad configuration, world or path).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import dataclasses
+import gc
+import math
+import signal
+import sys
+import time
+from collections.abc import Callable
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any, TextIO
+
+import structlog
+
+from pioneer_bridge import safety
+from pioneer_bridge.backoff import Backoff, BackoffPolicy
+from pioneer_bridge.config import ConfigError, DaemonConfig, apply_overrides, load_config
+from pioneer_bridge.ctlsocket import ControlServer, RequestError
+from pioneer_bridge.latency import LatencyStats
+from pioneer_bridge.link import ConnectOptions, Link, connect
+from pioneer_bridge.loop import ControlLoop, CycleOutput
+from pioneer_bridge.plan import PlanError, RunPlan, build_plan, load_path_file, plan_goto
+from pioneer_bridge.session import Session, SessionEnd
+from pioneer_bridge.status import PoseStatus, Status
+
+log = structlog.get_logger("pioneer_bridge")
+
+ProgressSink = Callable[[Status], None]
+#: With --until-done and no [link] max_reconnects, give up after this many failures in a row.
+UNTIL_DONE_MAX_RECONNECTS = 10
+SD_STATUS_EVERY_S = 5.0  # STATUS= line for `systemctl status`
+#: With --until-done, a stall stop that lasts this long ends the run (exit 1): the robot is stuck.
+STALL_GIVE_UP_S = 5.0
+
+
+def configure_logging(stream: TextIO | None = None) -> None:
+    """structlog: JSON lines when not on a terminal (journald), readable console on one."""
+    out = stream if stream is not None else sys.stderr
+    renderer: Any = (structlog.dev.ConsoleRenderer(colors=False) if out.isatty()
+                     else structlog.processors.JSONRenderer())
+    structlog.configure(
+        processors=[structlog.processors.add_log_level,
+                    structlog.processors.TimeStamper(fmt="iso", utc=True),
+                    renderer],
+        logger_factory=structlog.PrintLoggerFactory(file=out),
+        cache_logger_on_first_use=False,
+    )
+
+
+class Daemon:
+    """One run of the daemon against one robot link."""
+
+    def __init__(self, cfg: DaemonConfig, plan: RunPlan, *, until_done: bool = False,
+                 notifier: Any = None, on_progress: ProgressSink | None = None,
+                 progress_every_s: float = 1.0, connect_options: ConnectOptions | None = None,
+                 log_name: str | None = None) -> None:
+        self.cfg = cfg
+        self.plan = plan
+        self.until_done = until_done
+        self.notifier = notifier
+        self.on_progress = on_progress
+        self.progress_every_s = progress_every_s
+        self.connect_options = connect_options or ConnectOptions(
+            open_timeout_s=cfg.link.connect_timeout_s)
+        self.log_name = log_name
+        self.latency = LatencyStats()
+        self.link_state = "starting"
+        self.link: Link | None = None
+        self.session: Session | None = None
+        self.loop: ControlLoop | None = None
+        self.runlog: Any = None
+        self.sessions = 0
+        self.link_losses = 0
+        self.exit_reason: str | None = None
+        self.first_sip_seen = False
+        self._estop_latched = False
+        self._stall_since_s: float | None = None
+        self._shutdown = asyncio.Event()
+        self._last_watchdog_s = -math.inf
+        self._watchdog_every_s: float | None = None
+        self._last_progress_s = -math.inf
+        self._last_sd_status_s = -math.inf
+        self._last_logged: tuple[str, str | None] | None = None
+        self._model: str | None = plan.model
+        self._last_motors_enabled: bool | None = None
+
+    # -- life cycle -------------------------------------------------------------------------
+
+    def request_shutdown(self) -> None:
+        """Ask the daemon to stop the robot and exit (signal handlers call this)."""
+        self._shutdown.set()
+
+    async def run(self) -> int:
+        """Run until a signal (0) or, with until_done, the end of the run (0 done / 1 not)."""
+        aloop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            with contextlib.suppress(NotImplementedError, RuntimeError):
+                aloop.add_signal_handler(sig, self.request_shutdown)
+        self._watchdog_every_s = _watchdog_period_s()
+        self._recover_logs()
+        server: ControlServer | None = None
+        code = 1
+        try:
+            if self.cfg.socket is not None:
+                server = ControlServer(self.cfg.socket, self)
+                try:
+                    await server.start()
+                except OSError as exc:
+                    log.error("control socket", error=str(exc))
+                    self.exit_reason = f"control socket: {exc}"
+                    return 2
+                log.info("control socket", path=str(self.cfg.socket))
+            main = asyncio.create_task(self._link_loop(), name="pioneer-link")
+            stop = asyncio.create_task(self._shutdown.wait(), name="pioneer-shutdown")
+            done, _ = await asyncio.wait({main, stop}, return_when=asyncio.FIRST_COMPLETED)
+            if main in done:
+                stop.cancel()
+                code = main.result()
+            else:
+                log.info("shutdown requested")
+                self.exit_reason = "signal"
+                main.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await main
+                code = 0
+        finally:
+            self.link_state = "stopping"
+            if self.notifier is not None:
+                self.notifier.stopping("stopping the robot")
+            await self._close_link(polite=True)
+            if server is not None:
+                await server.close()
+            self._log_latency()
+            self._close_log()
+            self.link_state = "stopped"
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
+                    aloop.remove_signal_handler(sig)
+        log.info("exit", code=code, reason=self.exit_reason)
+        return code
+
+    async def _link_loop(self) -> int:
+        link_cfg = self.cfg.link
+        attempts = link_cfg.max_reconnects
+        if attempts is None and self.until_done:
+            attempts = UNTIL_DONE_MAX_RECONNECTS  # a scripted run must end by itself
+        backoff = Backoff(BackoffPolicy(initial_s=link_cfg.backoff_initial_s,
+                                        max_s=link_cfg.backoff_max_s, jitter=0.1,
+                                        max_attempts=attempts))
+        if self.until_done and self.plan.trajectory is None:
+            self.exit_reason = "no path to follow"
+            log.error("no path", hint="give --world, --path or a [path] in the configuration")
+            return 1
+        while True:
+            self.link_state = "connecting"
+            try:
+                link = await connect(link_cfg.url, self.cfg.limits, self.connect_options)
+            except (ConnectionError, OSError) as exc:
+                log.warning("connect failed", url=str(link_cfg.url), error=str(exc))
+                if not await self._wait_backoff(backoff):
+                    return 1
+                continue
+            self.link = link
+            self.sessions += 1
+            started_s = time.monotonic()
+            try:
+                self._connected(link)
+            except PlanError as exc:  # the robot's model does not fit the plan
+                self.exit_reason = str(exc)
+                log.error("robot does not fit the plan", error=str(exc))
+                return 2
+            assert self.loop is not None
+            session = Session(link, self.loop, sip_stale_s=self.cfg.safety.sip_stale_s,
+                              link_lost_s=link_cfg.link_lost_s, latency=self.latency,
+                              on_cycle=self._on_cycle, on_event=self._event,
+                              end_when_done=self.until_done)
+            self.session = session
+            try:
+                end = await session.run()
+            except Exception as exc:  # a bug in a cycle: stop the robot, resync, keep serving
+                log.exception("control cycle failed", error=f"{type(exc).__name__}: {exc}")
+                with contextlib.suppress(Exception):
+                    link.transport.write(self.loop.stop_commands())
+                end = SessionEnd("lost", f"internal error: {type(exc).__name__}: {exc}")
+            finally:
+                self.session = None
+            if end.kind == "done":
+                self.exit_reason = "path completed"
+                log.info("path completed")
+                return 0
+            if end.kind == "ended":
+                self.exit_reason = end.reason
+                log.error("run ended", reason=end.reason)
+                return 1
+            # Every failure is one path: stop sending, mark lost, close, back off, resync.
+            self.link = None
+            self.link_state = "lost"
+            self.link_losses += 1
+            await link.close(polite=False)
+            self._event("warning", f"link lost: {end.reason}")
+            backoff.session_ended(time.monotonic() - started_s)
+            if not await self._wait_backoff(backoff):
+                return 1
+
+    async def _wait_backoff(self, backoff: Backoff) -> bool:
+        delay = backoff.next_delay_s()
+        if delay is None:
+            self.exit_reason = f"link lost for good after {backoff.failures} attempts"
+            log.error("giving up", attempts=backoff.failures)
+            return False
+        log.info("reconnecting", delay_s=round(delay, 3), attempt=backoff.failures)
+        await asyncio.sleep(delay)
+        return True
+
+    def _connected(self, link: Link) -> None:
+        ident = link.identity
+        model = self._model or ident.subclass.lower() or "p2de"
+        if self.loop is None:
+            self._model = model
+            self.loop = self.plan.make_loop(model, self.cfg)
+            self._open_log(model)
+            # Start-up garbage (imports, numpy, the compiled controllers) never dies: move it out
+            # of the collector's sight so full collections stay short inside control cycles.
+            gc.collect()
+            gc.freeze()
+        self.link_state = "up"
+        cfg_packet = link.config
+        log.info("connected", link=link.describe(), baud=link.baud,
+                 firmware=None if cfg_packet is None else cfg_packet.firmware_version,
+                 config_packet=cfg_packet is not None, model=self._model)
+        self._event("info", f"connected: {link.describe()}")
+
+    async def _close_link(self, *, polite: bool) -> None:
+        link, self.link = self.link, None
+        if link is not None:
+            with contextlib.suppress(Exception):
+                await link.close(polite=polite)
+
+    # -- the log ------------------------------------------------------------------------------
+
+    def _open_log(self, model: str) -> None:
+        from pioneer_bridge.runlog import RunLog, obstacles_from_world
+
+        log_dir = self.cfg.log_dir
+        try:
+            log_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            log.error("log directory", path=str(log_dir), error=str(exc))
+            return
+        name = self.log_name or datetime.now(UTC).strftime("pioneer-%Y%m%d-%H%M%S")
+        path = log_dir / f"{name}.mcap"
+        n = 1
+        while path.exists():
+            path = log_dir / f"{name}-{n}.mcap"
+            n += 1
+        plan = self.plan
+        try:
+            self.runlog = RunLog(
+                path, world_path=plan.world_file,
+                reference=None if plan.trajectory is None else plan.trajectory.points(),
+                obstacles=obstacles_from_world(plan.world) if plan.world is not None else None,
+                robot_model=model,
+                metadata={"path": plan.description, "link": str(self.cfg.link.url),
+                          "controller": plan.controller.name})
+        except (OSError, ValueError) as exc:
+            log.error("cannot open the run log", path=str(path), error=str(exc))
+            self.runlog = None
+            return
+        log.info("logging", path=str(path))
+
+    def _log_latency(self) -> None:
+        """The run's cycle latency p50/p99, in the daemon's messages and the MCAP log."""
+        summary = self.latency.summary()
+        if summary.count == 0:
+            return
+        log.info("cycle latency", cycles=summary.count, p50_ms=round(summary.p50_ms or 0, 3),
+                 p99_ms=round(summary.p99_ms or 0, 3), max_ms=round(summary.max_ms or 0, 3))
+        if self.runlog is not None:
+            with contextlib.suppress(Exception):
+                self.runlog.log_event(
+                    "info", f"cycle latency over the last {min(summary.count, 10_000)} cycles: "
+                    f"p50 {summary.p50_ms:.3f} ms, p99 {summary.p99_ms:.3f} ms "
+                    f"(max {summary.max_ms:.3f} ms)", time.time_ns())
+
+    def _recover_logs(self) -> None:
+        """Recover unfinished logs (no footer: a crash or a kill) left in the log directory."""
+        from pioneer_bridge.recover import recover_unfinished
+
+        if not self.cfg.log_dir.is_dir():
+            return
+        try:
+            for result in recover_unfinished(self.cfg.log_dir):
+                log.warning("recovered an unfinished log", result=str(result))
+        except OSError as exc:
+            log.error("log recovery failed", path=str(self.cfg.log_dir), error=str(exc))
+
+    def _close_log(self) -> None:
+        if self.runlog is not None:
+            with contextlib.suppress(Exception):
+                self.runlog.close()
+
+    def _event(self, level: str, message: str) -> None:
+        getattr(log, level if level in ("info", "warning", "error") else "info")(message)
+        if self.runlog is not None:
+            with contextlib.suppress(Exception):
+                self.runlog.log_event(level, message, time.time_ns())
+
+    # -- per cycle ------------------------------------------------------------------------------
+
+    def _on_cycle(self, out: CycleOutput, latency_ms: float, log_time_ns: int) -> None:
+        assert self.loop is not None
+        record = self.loop.record(out, latency_ms)
+        if self.runlog is not None:
+            try:
+                self.runlog.write_cycle(record, log_time_ns, switch_reason=out.switch_reason)
+            except (OSError, ValueError) as exc:
+                log.error("run log write failed; logging stops", error=str(exc))
+                self._close_log()
+                self.runlog = None
+        if not self.first_sip_seen:
+            self.first_sip_seen = True
+            if self.notifier is not None:
+                self.notifier.ready("following the path" if self.plan.trajectory is not None
+                                    else "connected, no path")
+        key = (out.mode, out.stop_reason)
+        if key != self._last_logged:
+            self._last_logged = key
+            if out.mode == "stop":
+                log.warning("stop", reason=out.stop_reason)
+            else:
+                log.info("mode", mode=out.mode, reason=out.switch_reason)
+        motors = bool(record["motors_enabled"])
+        if motors != self._last_motors_enabled:
+            self._last_motors_enabled = motors
+            log.info("motors", enabled=motors)
+        now_s = time.monotonic()
+        if out.stop_reason is not None and out.stop_reason.startswith(safety.ESTOP):
+            self._estop_latched = True
+            if self.until_done and self.session is not None:
+                self.session.request_end(SessionEnd("ended", "e-stop pressed"))
+        if out.stop_reason is not None and out.stop_reason.startswith(safety.STALL):
+            if self._stall_since_s is None:
+                self._stall_since_s = now_s
+            elif (self.until_done and self.session is not None
+                  and now_s - self._stall_since_s >= STALL_GIVE_UP_S):
+                # Stopped against something and still stalled: this run cannot be completed.
+                self.session.request_end(SessionEnd(
+                    "ended", f"stuck: {out.stop_reason} for {STALL_GIVE_UP_S:g} s"))
+        else:
+            self._stall_since_s = None
+        # A completed cycle is the only source of WATCHDOG=1 (never a separate timer).
+        if self.notifier is not None and self._watchdog_every_s is not None and \
+                now_s - self._last_watchdog_s >= self._watchdog_every_s:
+            self._last_watchdog_s = now_s
+            self.notifier.watchdog()
+        if self.on_progress is not None and now_s - self._last_progress_s >= self.progress_every_s:
+            self._last_progress_s = now_s
+            self.on_progress(self.status_snapshot())
+        if self.notifier is not None and now_s - self._last_sd_status_s >= SD_STATUS_EVERY_S:
+            self._last_sd_status_s = now_s
+            self.notifier.status(self.status_snapshot().one_line())
+
+    # -- status and the control socket ------------------------------------------------------
+
+    def status_snapshot(self) -> Status:
+        """The daemon's state now."""
+        loop = self.loop
+        link = self.link
+        decoder: dict[str, int] = {}
+        if link is not None:
+            decoder = {k: int(v) for k, v in dataclasses.asdict(link.decoder.stats).items()}
+            if self.session is not None:
+                decoder["malformed_packets"] = self.session.malformed_packets
+        pose = None
+        if loop is not None and loop.cycles:
+            pose = PoseStatus(loop.pose.x_mm, loop.pose.y_mm, math.degrees(loop.pose.th_rad))
+        robot = None
+        if link is not None:
+            robot = {"name": link.identity.name, "class": link.identity.robot_class,
+                     "subclass": link.identity.subclass}
+        return Status(
+            link=self.link_state, url=str(self.cfg.link.url), robot=robot,
+            mode=loop.last_mode if loop is not None else "stop",
+            stop_reason=loop.last_stop_reason if loop is not None else None,
+            operator_stop=loop.operator_stop if loop is not None else False,
+            pose=pose, progress=loop.progress() if loop is not None else None,
+            path=self.plan.description, latency=self.latency.summary(), decoder=decoder,
+            cycles=loop.cycles if loop is not None else 0, sessions=self.sessions,
+            link_losses=self.link_losses,
+            log=None if self.runlog is None else str(self.runlog.path))
+
+    def status(self) -> dict[str, Any]:
+        """`ctl status`."""
+        return self.status_snapshot().as_dict()
+
+    def stop(self) -> dict[str, Any]:
+        """`ctl stop`: stand still until `resume` (VEL 0, RVEL 0 written now)."""
+        if self.loop is None:
+            raise RequestError("cmd", "not connected to a robot yet")
+        self.loop.operator_stop = True
+        self._write_now(self.loop.stop_commands())
+        self._event("warning", "stop: operator stop (control socket)")
+        return {"operator_stop": True}
+
+    def resume(self) -> dict[str, Any]:
+        """`ctl resume`: clear the operator stop (and an e-stop latch: ENABLE 1 again)."""
+        if self.loop is None:
+            raise RequestError("cmd", "not connected to a robot yet")
+        self.loop.operator_stop = False
+        if self.link is not None and self._last_motors_enabled is False:
+            # After an e-stop is released the motors stay disabled until ENABLE 1 (§2.1).
+            from protocol import Command, encode_command
+
+            self._write_now(encode_command(Command.ENABLE, 1))
+        self._estop_latched = False
+        self._event("info", "resume (control socket)")
+        return {"operator_stop": False}
+
+    def load_path(self, file: Path) -> dict[str, Any]:
+        """`ctl path FILE`: follow a new world-file or CSV path from where the robot is."""
+        here = None
+        if self.loop is not None and self.loop.cycles:
+            here = (self.loop.pose.x_mm, self.loop.pose.y_mm)
+        try:
+            plan = load_path_file(file, self.plan, self._model, here)
+        except PlanError as exc:
+            raise RequestError("file", str(exc)) from None
+        return self._adopt(plan)
+
+    def goto(self, x_mm: float, y_mm: float) -> dict[str, Any]:
+        """`ctl goto X Y`: plan on the known obstacles from the current pose to (X, Y)."""
+        loop = self.loop
+        start = (loop.pose.x_mm, loop.pose.y_mm) if loop is not None else (
+            self.plan.start.x_mm, self.plan.start.y_mm)
+        try:
+            plan = plan_goto(self.plan, start, (x_mm, y_mm), self._model)
+        except PlanError as exc:
+            raise RequestError("x_mm", str(exc)) from None
+        return self._adopt(plan)
+
+    def _adopt(self, plan: RunPlan) -> dict[str, Any]:
+        self.plan = plan
+        assert plan.trajectory is not None
+        if self.loop is not None:
+            self.loop.set_navigator(plan.make_navigator(self._model or "p2de"),
+                                    plan.trajectory.n + 1)
+        if self.runlog is not None:
+            with contextlib.suppress(Exception):
+                self.runlog.write_reference(plan.trajectory.points(), time.time_ns())
+        self._event("info", f"new path: {plan.description}")
+        return {"path": plan.description, "points": plan.trajectory.n + 1,
+                "length_mm": round(plan.trajectory.length_mm(), 1)}
+
+    def _write_now(self, data: bytes) -> None:
+        if self.link is not None and self.loop is not None:
+            with contextlib.suppress(ConnectionError, OSError):
+                self.link.transport.write(data)
+                self.loop.note_sent(time.monotonic())
+
+
+def _watchdog_period_s() -> float | None:
+    from pioneer_bridge.sdnotify import watchdog_interval_s
+
+    interval = watchdog_interval_s()
+    return None if interval is None else interval / 2.0
+
+
+def load_run_config(args: argparse.Namespace) -> DaemonConfig:
+    """The configuration file with the command-line flags on top (ConfigError on problems)."""
+    cfg = load_config(args.config, explicit=args.config is not None)
+    return apply_overrides(cfg, connect=args.connect, world=args.world, csv=args.path,
+                           controller=args.controller, log_dir=args.log_dir, socket=args.socket)
+
+
+def main_from_args(args: argparse.Namespace) -> int:
+    """`pioneer-bridge run`."""
+    configure_logging()
+    try:
+        cfg = load_run_config(args)
+        plan = build_plan(cfg)
+    except (ConfigError, PlanError) as exc:
+        print(f"pioneer-bridge run: {exc}", file=sys.stderr)
+        return 2
+    from pioneer_bridge.sdnotify import Notifier
+
+    try:
+        notifier = Notifier.from_environment()
+    except ValueError as exc:
+        print(f"pioneer-bridge run: {exc}", file=sys.stderr)
+        return 2
+    log.info("starting", link=str(cfg.link.url), path=plan.description,
+             controller=plan.controller.name, config=str(cfg.source) if cfg.source else None)
+    daemon = Daemon(cfg, plan, until_done=args.until_done, notifier=notifier)
+    try:
+        return asyncio.run(daemon.run())
+    except KeyboardInterrupt:  # a Ctrl-C before the signal handlers were installed
+        return 0
+    except Exception as exc:  # a bug: the robot was stopped on the way out (Daemon.run)
+        log.exception("daemon failed", error=f"{type(exc).__name__}: {exc}")
+        return 1
+    finally:
+        notifier.close()

@@ -1,0 +1,196 @@
+"""`pioneer-bridge doctor`: why does the robot link not work? One finding per line, each with a fix.
+
+Checks, in order (each needs the previous one to pass):
+
+1. the port exists (a missing /dev/pioneer usually means the udev rule is not installed);
+2. this user may open it (else: which group to join);
+3. no other process holds it open — brltty and ModemManager are known to grab USB-serial
+   adapters (found by scanning /proc/<pid>/fd);
+4. the handshake, at each baud rate of the search (or the one in the URL), reporting the robot's
+   name, class and subclass (SYNC2) and its firmware and serial number (CONFIG, P2OS.md §5.1).
+
+TCP links skip 1-3. The checks on files take their paths as arguments, so tests run them on a
+temporary tree instead of the real /dev and /proc.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import grp
+import os
+import stat
+import sys
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+from pioneer_bridge.config import ConfigError, Limits, load_config
+from pioneer_bridge.link import ConnectOptions, connect
+from pioneer_bridge.transport import LinkUrl, SerialUrl, TcpUrl, parse_link_url
+
+KNOWN_GRABBERS = {
+    "brltty": "brltty (braille display daemon) claims USB-serial adapters: "
+              "sudo systemctl mask --now brltty brltty-udev (or uninstall brltty)",
+    "ModemManager": "ModemManager probes serial ports: install systemd/99-pioneer.rules "
+                    "(ENV{ID_MM_DEVICE_IGNORE}=\"1\") or sudo systemctl stop ModemManager",
+}
+
+
+@dataclass(frozen=True, slots=True)
+class Finding:
+    """One check's outcome; ``fix`` is a one-line remedy when it failed."""
+
+    ok: bool
+    what: str
+    fix: str | None = None
+
+    def render(self) -> str:
+        """``ok   ...`` or ``FAIL ...`` plus an indented ``fix:`` line."""
+        head = ("ok   " if self.ok else "FAIL ") + self.what
+        return head if self.fix is None else f"{head}\n     fix: {self.fix}"
+
+
+def check_exists(device: Path) -> Finding:
+    """Does the port exist (and is it a character device)?"""
+    if device.is_symlink() and not device.exists():
+        return Finding(False, f"{device} is a dangling link to {os.readlink(device)}",
+                       "plug the robot's USB-serial adapter in (the udev link follows it)")
+    if not device.exists():
+        fix = ("install systemd/99-pioneer.rules (with your adapter's serial number) and "
+               "re-plug the adapter" if device.name == "pioneer" else
+               "plug the adapter in, then look for it with: ls -l /dev/serial/by-id/")
+        return Finding(False, f"{device} does not exist", fix)
+    mode = device.stat().st_mode
+    if not stat.S_ISCHR(mode):
+        return Finding(False, f"{device} exists but is not a serial device (character device)",
+                       "point --connect at the adapter's /dev/ttyUSB* or /dev/pioneer")
+    return Finding(True, f"{device} exists")
+
+
+def check_access(device: Path) -> Finding:
+    """May this user open the port read-write? If not, name the group to join."""
+    if os.access(device, os.R_OK | os.W_OK):
+        return Finding(True, f"this user may open {device}")
+    st = device.stat()
+    try:
+        group = grp.getgrgid(st.st_gid).gr_name
+    except KeyError:
+        group = str(st.st_gid)
+    return Finding(False, f"permission denied on {device} (owner group {group!r}, mode "
+                          f"{stat.filemode(st.st_mode)})",
+                   f"sudo usermod -aG {group} $USER, then log out and back in")
+
+
+def holders(device: Path, proc_root: Path = Path("/proc")) -> Iterator[tuple[int, str]]:
+    """(pid, command name) of processes with ``device`` open, from ``proc_root/<pid>/fd``."""
+    try:
+        target = os.path.realpath(device)
+    except OSError:
+        return
+    for entry in sorted(proc_root.iterdir(), key=lambda p: p.name) if proc_root.is_dir() else ():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        fd_dir = entry / "fd"
+        try:
+            fds = list(fd_dir.iterdir())
+        except OSError:  # other users' processes: not readable, skip
+            continue
+        for fd in fds:
+            try:
+                link = os.readlink(fd)
+            except OSError:
+                continue
+            if link == target or os.path.realpath(fd) == target:
+                try:
+                    name = (entry / "comm").read_text().strip()
+                except OSError:
+                    name = "?"
+                yield int(entry.name), name
+                break
+
+
+def check_holders(device: Path, proc_root: Path = Path("/proc")) -> list[Finding]:
+    """One finding per process holding the port (or one "free" finding)."""
+    found = list(holders(device, proc_root))
+    if not found:
+        return [Finding(True, f"no other process has {device} open (that this user can see)")]
+    out = []
+    for pid, name in found:
+        fix = KNOWN_GRABBERS.get(name) or f"stop process {pid} ({name}) before starting the daemon"
+        out.append(Finding(False, f"{device} is held open by process {pid} ({name})", fix))
+    return out
+
+
+async def check_handshake(url: LinkUrl) -> list[Finding]:
+    """Try the handshake (at each baud for serial) and report what answered."""
+    opts = ConnectOptions(step_timeout_s=0.5, give_up_after_misses=2, config_wait_s=1.0,
+                          configure=False, open_timeout_s=3.0)
+    if isinstance(url, TcpUrl):
+        attempts: list[LinkUrl] = [url]
+    else:
+        attempts = [SerialUrl(url.device, baud) for baud in url.bauds()]
+    findings: list[Finding] = []
+    for attempt in attempts:
+        label = f"{attempt.baud} baud" if isinstance(attempt, SerialUrl) else str(attempt)
+        try:
+            link = await connect(attempt, Limits(), opts)
+        except (ConnectionError, OSError) as exc:
+            findings.append(Finding(False, f"handshake at {label}: {exc}", None))
+            continue
+        try:
+            ident = link.identity
+            cfg = link.config
+            detail = (f"name {ident.name!r}, class {ident.robot_class!r}, subclass "
+                      f"{ident.subclass!r}")
+            if cfg is not None:
+                detail += (f", firmware {cfg.firmware_version or '?'!r}, serial "
+                           f"{cfg.serial_number or '?'!r}, SIP cycle {cfg.sip_cycle_ms} ms, "
+                           f"watchdog {cfg.watchdog_ms} ms")
+            else:
+                detail += ", no CONFIG packet (older firmware?)"
+            findings.append(Finding(True, f"robot answered at {label}: {detail}"))
+        finally:
+            await link.close(polite=True)
+        return findings  # stop at the first rate that works
+    fix = ("check the robot is switched on and the cable is in the robot's serial port; "
+           "a robot still open from a crashed client needs its RESET button"
+           if isinstance(url, SerialUrl) else
+           "start the robot or emulator listening there (pioneer-sim --tcp HOST:PORT)")
+    findings.append(Finding(False, "no robot answered the handshake", fix))
+    return findings
+
+
+def diagnose(url: LinkUrl, proc_root: Path = Path("/proc")) -> list[Finding]:
+    """All checks for ``url``; stops at the first blocking failure."""
+    findings: list[Finding] = []
+    if isinstance(url, SerialUrl):
+        device = Path(url.device)
+        exists = check_exists(device)
+        findings.append(exists)
+        if not exists.ok:
+            return findings
+        access = check_access(device)
+        findings.append(access)
+        if not access.ok:
+            return findings
+        findings += check_holders(device, proc_root)
+    findings += asyncio.run(check_handshake(url))
+    return findings
+
+
+def doctor_main(args: argparse.Namespace) -> int:
+    """`pioneer-bridge doctor`: print the findings; 0 when a robot answered."""
+    try:
+        if args.connect is not None:
+            url = parse_link_url(args.connect)
+        else:
+            url = load_config(args.config, explicit=args.config is not None).link.url
+    except (ValueError, ConfigError) as exc:
+        print(f"pioneer-bridge doctor: {exc}", file=sys.stderr)
+        return 2
+    print(f"pioneer-bridge doctor: checking {url}")
+    findings = diagnose(url)
+    for finding in findings:
+        print(finding.render())
+    return 0 if any(f.ok and f.what.startswith("robot answered") for f in findings) else 1

@@ -1,0 +1,92 @@
+"""Safety stops: the pure decision of whether the robot must stand still this cycle, and why.
+
+Evaluated once per cycle on fresh data (and by the reader's timer when SIPs stop coming), so a stop
+clears only when the data that caused it is fresh again ("resume only on fresh data"). The order
+of the checks is the order of the reasons' importance: the first that applies is reported.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from pioneer_bridge.config import Safety
+
+# Stop reasons (also written to the log's stop_reason and the status reply).
+LINK_DOWN = "link down"
+SIP_STALE = "no fresh SIP"
+ESTOP = "e-stop pressed"
+STALL = "wheel stall"
+SONAR_STALE = "sonar stale"
+OPERATOR = "operator stop"
+END_OF_PATH = "end of path"
+NO_PATH = "no path"
+
+
+@dataclass(frozen=True, slots=True)
+class SafetyInput:
+    """What the safety check looks at, all times in seconds on one monotonic clock."""
+
+    now_s: float
+    link_up: bool
+    last_sip_s: float | None
+    estop: bool = False
+    stall_left: bool = False
+    stall_right: bool = False
+    #: age of the latest reading of each front sonar; None = no reading since the link came up
+    sonar_age_s: Sequence[float | None] = ()
+    #: when the link came up (a missing reading counts as old as the session)
+    session_start_s: float = 0.0
+    operator_stop: bool = False
+    path_done: bool = False
+    has_path: bool = True
+
+
+@dataclass(frozen=True, slots=True)
+class SafetyVerdict:
+    """``stop`` with its human-readable ``reason`` (None when the robot may move)."""
+
+    stop: bool
+    reason: str | None = None
+    detail: str | None = None
+
+
+GO = SafetyVerdict(stop=False)
+
+
+def check(inp: SafetyInput, cfg: Safety) -> SafetyVerdict:
+    """The first reason to stop that applies, or `GO`."""
+    if not inp.link_up:
+        return SafetyVerdict(True, LINK_DOWN)
+    if inp.last_sip_s is None or inp.now_s - inp.last_sip_s > cfg.sip_stale_s:
+        age = None if inp.last_sip_s is None else inp.now_s - inp.last_sip_s
+        detail = "no SIP yet" if age is None else f"last SIP {age * 1000:.0f} ms ago"
+        return SafetyVerdict(True, SIP_STALE, detail)
+    if inp.estop:
+        return SafetyVerdict(True, ESTOP)
+    if cfg.stop_on_stall and (inp.stall_left or inp.stall_right):
+        side = "both" if inp.stall_left and inp.stall_right else (
+            "left" if inp.stall_left else "right")
+        return SafetyVerdict(True, STALL, f"{side} wheel")
+    stale = stale_sonars(inp, cfg.sonar_max_age_s)
+    if stale:
+        return SafetyVerdict(True, SONAR_STALE, "sonar " + ",".join(map(str, stale)) +
+                             f" older than {cfg.sonar_max_age_s * 1000:.0f} ms")
+    if inp.operator_stop:
+        return SafetyVerdict(True, OPERATOR)
+    if not inp.has_path:
+        return SafetyVerdict(True, NO_PATH)
+    if inp.path_done:
+        return SafetyVerdict(True, END_OF_PATH)
+    return GO
+
+
+def stale_sonars(inp: SafetyInput, max_age_s: float) -> list[int]:
+    """Indices of sonars whose latest reading is older than ``max_age_s``.
+
+    A sonar with no reading yet is as old as the session, so the robot may start moving before
+    the whole ring has fired once, but not drive for long on a ring that never reports.
+    """
+    session_age_s = inp.now_s - inp.session_start_s
+    return [index for index, age in enumerate(inp.sonar_age_s)
+            if (session_age_s if age is None else age) > max_age_s]

@@ -1,0 +1,139 @@
+"""One connected session: the link's single reader task, running the control loop per SIP.
+
+The reader waits for bytes with a deadline. Every chunk is time-stamped on arrival
+(`pioneer_bridge.transport`), decoded, and each SIP runs one `ControlLoop` cycle whose commands
+are written at once; the latency from arrival to write is measured there. When no SIP comes:
+
+- after ``sip_stale_s`` (300 ms) the robot is told to stop (VEL 0, RVEL 0), once;
+- after ``link_lost_s`` the session ends as "link lost".
+
+End of stream and a 0xFF/0xFE reset packet (P2OS.md §5.3) end it the same way: every failure is
+one path (`SessionEnd`), handled by the daemon's reconnect loop.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from pioneer_bridge.latency import LatencyStats
+from pioneer_bridge.link import Link
+from pioneer_bridge.loop import ControlLoop, CycleOutput
+from protocol import ConfigPacket, ProtocolError, ResetPacket, Sip, decode_packet
+
+
+@dataclass(frozen=True, slots=True)
+class SessionEnd:
+    """Why a session ended: ``lost`` (reconnect), ``done`` (path completed, until-done) or
+    ``ended`` (until-done: the run cannot be completed, e.g. e-stop pressed, robot stuck)."""
+
+    kind: str
+    reason: str
+
+
+#: Called after each cycle's bytes are written: (output, latency_ms, arrival wall-clock ns).
+CycleSink = Callable[[CycleOutput, float, int], None]
+#: Called for state changes that have no cycle: (level, message).
+EventSink = Callable[[str, str], None]
+
+
+class Session:
+    """Run the control loop on one open `Link` until it fails or the path is done."""
+
+    def __init__(self, link: Link, loop: ControlLoop, *, sip_stale_s: float, link_lost_s: float,
+                 latency: LatencyStats, on_cycle: CycleSink, on_event: EventSink,
+                 end_when_done: bool = False) -> None:
+        self.link = link
+        self.loop = loop
+        self.sip_stale_s = sip_stale_s
+        self.link_lost_s = link_lost_s
+        self.latency = latency
+        self.on_cycle = on_cycle
+        self.on_event = on_event
+        self.end_when_done = end_when_done
+        self.sips = 0
+        self.malformed_packets = 0
+        self.config: ConfigPacket | None = link.config
+        # perf_counter_ns -> wall-clock ns, for the MCAP log_time of each SIP's arrival.
+        self._wall_offset_ns = time.time_ns() - time.perf_counter_ns()
+        self._last_sip_s = time.monotonic()
+        self._end: SessionEnd | None = None
+
+    async def run(self) -> SessionEnd:
+        """Read until the link fails (returns ``lost``) or the path is done (``done``)."""
+        transport = self.link.transport
+        decoder = self.link.decoder
+        self._last_sip_s = time.monotonic()  # the handshake just heard from the robot
+        self.loop.session_started(self._last_sip_s)
+        stale_sent = False
+        for body in self.link.pending_bodies:  # frames that arrived with the handshake's tail
+            end = self._handle(body, time.perf_counter_ns())
+            if end is not None:
+                return end
+        while True:
+            quiet_s = time.monotonic() - self._last_sip_s
+            if quiet_s >= self.link_lost_s:
+                return SessionEnd("lost", f"no SIP for {quiet_s:.1f} s")
+            if not stale_sent and quiet_s >= self.sip_stale_s:
+                # Stop now; the robot's own watchdog would stop it only after ~2 s (§2.3).
+                verdict = self.loop.sip_stale(time.monotonic())
+                self._write(self.loop.stop_commands())
+                self.loop.note_sent(time.monotonic())
+                stale_sent = True
+                self.on_event("warning", f"stop: {verdict.reason}"
+                              + (f" ({verdict.detail})" if verdict.detail else ""))
+            deadline_s = self._last_sip_s + (self.link_lost_s if stale_sent else self.sip_stale_s)
+            try:
+                async with asyncio.timeout(max(0.0, deadline_s - time.monotonic())):
+                    arrival_ns, data = await transport.read()
+            except TimeoutError:
+                continue
+            if not data:
+                return SessionEnd("lost", "end of stream (the robot side closed the link)")
+            sips_before = self.sips
+            for body in decoder.feed(data, time.monotonic()):
+                end = self._handle(body, arrival_ns)
+                if end is not None:
+                    return end
+            if stale_sent and self.sips > sips_before:
+                stale_sent = False
+                self.on_event("info", "SIPs flowing again")
+
+    def request_end(self, end: SessionEnd) -> None:
+        """End the session after the current cycle (e.g. an e-stop in an until-done run)."""
+        self._end = end
+
+    def _handle(self, body: bytes, arrival_ns: int) -> SessionEnd | None:
+        try:
+            packet = decode_packet(body)
+        except ProtocolError:
+            # Checksum-valid but malformed (e.g. a SIP shorter than its fixed part): drop it
+            # and count it, like a bad checksum (P2OS.md §8).
+            self.malformed_packets += 1
+            return None
+        if isinstance(packet, Sip):
+            now_s = time.monotonic()
+            self._last_sip_s = now_s
+            self.sips += 1
+            out = self.loop.on_sip(packet, now_s)
+            if out.commands:
+                self._write(out.commands)
+            latency_ms = self.latency.add_s(max(0, time.perf_counter_ns() - arrival_ns) / 1e9)
+            self.on_cycle(out, latency_ms, arrival_ns + self._wall_offset_ns)
+            if self.end_when_done and out.mode == "done":
+                return SessionEnd("done", "path completed")
+            if self._end is not None:
+                return self._end
+        elif isinstance(packet, ResetPacket):
+            return SessionEnd("lost", f"robot reset (packet 0x{packet.type:02X})")
+        elif isinstance(packet, ConfigPacket):
+            self.config = packet
+        return None
+
+    def _write(self, data: bytes) -> None:
+        # On a closed link the reader sees the end of stream next and ends the session.
+        with contextlib.suppress(ConnectionError):
+            self.link.transport.write(data)
