@@ -10,12 +10,26 @@ Each cycle:
 2. the search gives eta_min, phi_min, theta_a (eqs 3-12);
 3. both controllers are evaluated (one compiled call), the supervisor picks one (eqs 13-15);
 4. no rule fired in the active controller -> mode "stop", v = w = 0 (never "midpoint");
-5. the end of the path: i_min = N, within ``goal.tolerance_mm`` of G_N and past it along the
-   path's final direction -> mode "done" (latched), v = w = 0;
-6. past the end but farther than the tolerance (the robot missed G_N sideways, typically just
-   after an avoidance manoeuvre): the path gives no more guidance (phi and theta_a would point
-   behind), so the tracking controller is steered at G_N itself: eta = |G_N - robot| and
-   theta_a = phi = the bearing of G_N (eq 10 with atan2), until the robot is within tolerance.
+5. the end of the path (tolerance T = ``goal.tolerance_mm``; `along` and `lateral` are the
+   robot's offset from G_N along and across the path's final direction): mode "done" (latched,
+   v = w = 0) when i_min = N and either |robot - G_N| <= T, or the robot went past G_N through
+   the end gate since the previous cycle: its step from the previous pose crosses the line
+   along = 0 (from along < 0 to along >= 0) at |lateral| <= T, i.e. through the tolerance
+   circle's diameter across the path's end (a fast approach or a long cycle can carry the
+   robot over the circle in one step; the robot did pass within T of G_N, so this agrees with
+   the benchmark's completion rule, "within 200 mm of G_N", up to one step);
+   i_min = N itself needs progress along the path (the search's window, or a re-search bounded
+   by the distance driven: see `pioneer_bridge.control.search`), so a closed path's start,
+   which coincides with G_N, is not its end;
+6. past the end (i_min = N, along >= 0) but outside that band (the robot missed G_N sideways,
+   typically just after an avoidance manoeuvre): the path gives no more guidance (phi and
+   theta_a would point behind), so the tracking controller is steered at G_N itself:
+   eta = |G_N - robot| and theta_a = phi = the bearing of G_N (eq 10 with atan2);
+7. the first such cycle starts a budget: if the robot is not done within MISS_MAX_CYCLES cycles
+   or after driving MISS_DISTANCE_FACTOR x (its distance to G_N at that first cycle) +
+   MISS_MARGIN_MM, the navigator gives up: mode "stop" with stop_reason END_MISSED
+   ("end of path missed"), latched, v = w = 0. The budget is never reset (a robot orbiting G_N
+   stops too); it only runs once the end has been missed.
 """
 
 from __future__ import annotations
@@ -37,6 +51,13 @@ from pioneer_bridge.control.supervisor import Supervisor
 from pioneer_bridge.control.trajectory import Trajectory
 
 FloatArray = npt.NDArray[np.float64]
+
+END_MISSED = "end of path missed"
+# The budget after the end was missed (rule 7): about 30 s at the 10 Hz SIP rate, or a drive
+# back to G_N over a few times the miss distance (a U-turn and the way back) plus one metre.
+MISS_MAX_CYCLES = 300
+MISS_DISTANCE_FACTOR = 3.0
+MISS_MARGIN_MM = 1000.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -142,6 +163,12 @@ class Navigator:
         self.evaluator = dual_evaluator(config)
         self.groups = group_indices(config.robot_model, config.groups)
         self.done = False
+        self.missed = False  # latched: the end was missed and the budget is spent (rule 7)
+        self.miss_cycles = 0  # cycles since the end was first missed
+        self.miss_driven_mm = 0.0  # distance driven since then
+        self.miss_budget_mm: float | None = None  # None until the end is missed
+        self._last_xy: tuple[float, float] | None = None  # this cycle's pose, once prepared
+        self._prev_xy: tuple[float, float] | None = None  # the previous cycle's pose
 
     # -- the three phases, split so that many robots can share one batched evaluation ------
     def prepare(self, inp: NavInput) -> tuple[SearchResult, tuple[float, float, float]]:
@@ -154,7 +181,18 @@ class Navigator:
                 ranges[i] = min(float(r), far)
         g = tuple(min(ranges[i] for i in idx) for idx in self.groups)
         result = self.search.step(inp.x_mm, inp.y_mm, inp.th_rad)
+        if self._last_xy is not None and self.miss_budget_mm is not None:
+            self.miss_driven_mm += math.hypot(
+                inp.x_mm - self._last_xy[0], inp.y_mm - self._last_xy[1]
+            )
+        self._prev_xy, self._last_xy = self._last_xy, (inp.x_mm, inp.y_mm)
+        if self.miss_budget_mm is not None:
+            self.miss_cycles += 1
         if self._past_end(inp, result) and not self._at_end(inp, result):
+            if self.miss_budget_mm is None:
+                xn, yn, _ = self.trajectory.point(self.trajectory.n)
+                d0 = math.hypot(inp.x_mm - xn, inp.y_mm - yn)
+                self.miss_budget_mm = MISS_DISTANCE_FACTOR * d0 + MISS_MARGIN_MM
             result = self._seek_goal(inp, result)
         return result, (g[0], g[1], g[2])
 
@@ -204,10 +242,19 @@ class Navigator:
             v, w, ok = avoidance_out[0], avoidance_out[1], fired[1]
         if not ok or not (math.isfinite(v) and math.isfinite(w)):
             mode, stop_reason, v, w = "stop", f"no rule fired in {state.mode}", 0.0, 0.0
-        if not self.done and self._at_end(inp, result):
+        if not self.done and not self.missed and self._at_end(inp, result):
             self.done = True
+        if (
+            not self.done
+            and not self.missed
+            and self.miss_budget_mm is not None
+            and (self.miss_cycles >= MISS_MAX_CYCLES or self.miss_driven_mm > self.miss_budget_mm)
+        ):
+            self.missed = True
         if self.done:
             mode, v, w = "done", 0.0, 0.0
+        elif self.missed:
+            mode, stop_reason, v, w = "stop", END_MISSED, 0.0, 0.0
         return NavOutput(
             v_mm_s=float(v),
             w_deg_s=float(w),
@@ -232,9 +279,25 @@ class Navigator:
         return (inp.x_mm - xn) * math.cos(an) + (inp.y_mm - yn) * math.sin(an) >= 0.0
 
     def _at_end(self, inp: NavInput, result: SearchResult) -> bool:
-        xn, yn, _ = self.trajectory.point(self.trajectory.n)
-        near = math.hypot(inp.x_mm - xn, inp.y_mm - yn) <= self.config.goal_tolerance_mm
-        return near and self._past_end(inp, result)
+        """Rule 5: i_min = N and within tolerance of G_N, or through the end gate this step."""
+        t = self.trajectory
+        if result.i_min != t.n:
+            return False
+        xn, yn, an = t.point(t.n)
+        tol = self.config.goal_tolerance_mm
+        if math.hypot(inp.x_mm - xn, inp.y_mm - yn) <= tol:
+            return True
+        if self._prev_xy is None:
+            return False
+        c, s = math.cos(an), math.sin(an)
+        a1 = (inp.x_mm - xn) * c + (inp.y_mm - yn) * s
+        a0 = (self._prev_xy[0] - xn) * c + (self._prev_xy[1] - yn) * s
+        if not a0 < 0.0 <= a1:
+            return False
+        u = -a0 / (a1 - a0)  # where the step crosses along = 0
+        x = self._prev_xy[0] + u * (inp.x_mm - self._prev_xy[0])
+        y = self._prev_xy[1] + u * (inp.y_mm - self._prev_xy[1])
+        return abs(-(x - xn) * s + (y - yn) * c) <= tol
 
     def invalid(self, inp: NavInput) -> NavOutput | None:
         """A "stop" output when the pose is not finite (the search state is left untouched)."""
@@ -245,7 +308,7 @@ class Navigator:
             v_mm_s=0.0,
             w_deg_s=0.0,
             mode="done" if self.done else "stop",
-            stop_reason=None if self.done else "pose not finite",
+            stop_reason=None if self.done else END_MISSED if self.missed else "pose not finite",
             eta_min_mm=nan,
             phi_min_deg=nan,
             theta_a_deg=nan,

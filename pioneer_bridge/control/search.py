@@ -11,8 +11,21 @@ What the paper leaves open, and the rules used here:
 - Re-search: when eta_min exceeds ``research_mm`` (the robot is far from the window, e.g. after
   an avoidance manoeuvre) the search runs again forward of the window only, over the points
   whose arc length beyond G_{P_b} is at most 3 |robot - G_{P_b}| + research_mm: a robot that
-  went d mm off the path cannot have progressed much more than d along it, and on a closed
-  path the horizon keeps the search from jumping to the end, which passes near the start.
+  went d mm off the path cannot have progressed much more than d along it.
+- Progress bound (window and re-search): the search remembers the last *fix* on the path (the
+  last cycle whose window minimum was within FIX_MM of the robot: index ``i_fix``) and the
+  distance the robot has driven since (the sum of its pose steps, ``driven_mm``). Neither the
+  window nor a re-search may go beyond the point whose arc length past G_{i_fix} is
+  driven_mm + research_mm: the closest point cannot move along the path much farther than the
+  robot moved (research_mm is the margin for the robot being off the path, e.g. inside a curve,
+  where the closest point moves faster than the robot). Without it the window of eq 7 slides
+  C2 points a cycle towards a closest point up to research_mm away, and a re-search reaches
+  3 d + research_mm ahead, whatever the robot did: on a closed path (start = end) a robot
+  pushed back near the start halfway round (an avoidance detour across the inside) re-found
+  the path at G_N and was declared done without driving the arc in between. The fix needs the
+  robot on the path (FIX_MM, one robot radius), not merely within research_mm: a fix taken
+  far off would let the window creep on each cycle. The bound never goes below P_b (the window
+  keeps at least one point) and is off until the first fix after the start.
 - Never backwards: P_b never decreases, so neither the window nor a re-search jumps back along
   the path (on a figure eight the window cannot jump to the other lobe's earlier part).
 - Ties in a global search go to the earliest index (within 1e-6 mm) of the minimum (a closed path's
@@ -39,6 +52,9 @@ from pioneer_bridge.control.config import SearchConfig
 from pioneer_bridge.control.trajectory import Trajectory, wrap_angle
 
 TIE_MM = 1e-6
+# A window minimum within this of the robot is a fix on the path (progress bound): one robot
+# radius (250 mm for a Pioneer 2/3 DX, protocol.robots), well inside research_mm.
+FIX_MM = 250.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -73,6 +89,14 @@ class ClosestPointSearch:
         self.config = config
         self.p_b: int | None = None
         self.p_f: int | None = None
+        # The last local fix (window minimum within research_mm) and the distance driven since.
+        self.i_fix: int | None = None
+        self.driven_mm = 0.0
+        self._last_xy: tuple[float, float] | None = None
+        # The arc length from G_0 to each G_i (for the progress bound).
+        self._arc_mm = np.concatenate(
+            [[0.0], np.cumsum(np.hypot(np.diff(trajectory.x_mm), np.diff(trajectory.y_mm)))]
+        )
 
     def _global(self, x: float, y: float, first: int, last: int | None = None) -> int:
         t = self.trajectory
@@ -87,21 +111,37 @@ class ClosestPointSearch:
         arc = np.cumsum(np.hypot(np.diff(t.x_mm[first:]), np.diff(t.y_mm[first:])))
         return first + int(np.searchsorted(arc, reach + self.config.research_mm, side="right"))
 
+    def _cap(self) -> int:
+        """Last index the progress bound allows (module docstring); N before the first fix."""
+        if self.i_fix is None:
+            return self.trajectory.n
+        limit = float(self._arc_mm[self.i_fix]) + self.driven_mm + self.config.research_mm
+        return int(np.searchsorted(self._arc_mm, limit, side="right")) - 1
+
     def step(self, x_mm: float, y_mm: float, th_rad: float) -> SearchResult:
         """Search, move the window, and compute eta_min, phi_min and theta_a for this pose."""
         t, cfg = self.trajectory, self.config
         n = t.n
         reason: str | None = None
+        if self._last_xy is not None:
+            self.driven_mm += math.hypot(x_mm - self._last_xy[0], y_mm - self._last_xy[1])
+        self._last_xy = (x_mm, y_mm)
         if self.p_b is None or self.p_f is None:
             i_min = self._global(x_mm, y_mm, 0)
             reason = "start"
         else:
-            lo, hi = self.p_b, self.p_f
+            lo, cap = self.p_b, max(self._cap(), self.p_b)
+            hi = min(self.p_f, cap)
             d = np.hypot(t.x_mm[lo : hi + 1] - x_mm, t.y_mm[lo : hi + 1] - y_mm)
             i_min = lo + int(np.argmin(d))
-            if float(d[i_min - lo]) > cfg.research_mm:
-                i_min = self._global(x_mm, y_mm, lo, min(self._horizon(x_mm, y_mm, lo), n))
+            d_min = float(d[i_min - lo])
+            if d_min > cfg.research_mm:
+                i_min = self._global(x_mm, y_mm, lo, min(self._horizon(x_mm, y_mm, lo), cap, n))
                 reason = "re-search"
+            elif d_min <= FIX_MM:  # a fix on the path: progress is measured from here
+                self.i_fix, self.driven_mm = i_min, 0.0
+        if reason == "start":
+            self.i_fix, self.driven_mm = i_min, 0.0
         floor = 0 if self.p_b is None else self.p_b
         self.p_b = max(floor, i_min - cfg.c1, 0)
         self.p_f = min(i_min + cfg.c2, n)
