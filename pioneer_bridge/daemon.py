@@ -35,6 +35,7 @@ import structlog
 from pioneer_bridge import safety
 from pioneer_bridge.backoff import Backoff, BackoffPolicy
 from pioneer_bridge.config import ConfigError, DaemonConfig, apply_overrides, load_config
+from pioneer_bridge.control.navigator import END_MISSED
 from pioneer_bridge.ctlsocket import ControlServer, RequestError
 from pioneer_bridge.latency import LatencyStats
 from pioneer_bridge.link import ConnectOptions, Link, connect
@@ -358,6 +359,9 @@ class Daemon:
             self._estop_latched = True
             if self.until_done and self.session is not None:
                 self.session.request_end(SessionEnd("ended", "e-stop pressed"))
+        if self.until_done and self.session is not None and out.stop_reason == END_MISSED:
+            # The navigator gave up reaching G_N: a scripted run must end, and not as done.
+            self.session.request_end(SessionEnd("ended", END_MISSED))
         if out.stop_reason is not None and out.stop_reason.startswith(safety.STALL):
             if self._stall_since_s is None:
                 self._stall_since_s = now_s
