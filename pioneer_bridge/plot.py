@@ -208,7 +208,7 @@ class _Canvas:
         self.fig = fig = Figure(figsize=(width_px / dpi, height_px / dpi), dpi=dpi)
         FigureCanvasAgg(fig)
         grid = fig.add_gridspec(
-            1, 2, width_ratios=(1.1, 1.0), wspace=0.3, left=0.06, right=0.93, bottom=0.09, top=0.93
+            1, 2, width_ratios=(1.1, 1.0), wspace=0.3, left=0.075, right=0.93, bottom=0.09, top=0.93
         )
         self.ax = fig.add_subplot(grid[0, 0])
         self.ax_t = fig.add_subplot(grid[0, 1])
