@@ -439,4 +439,7 @@ def load_world(path: str | Path) -> World:
         text = source.read_text(encoding="utf-8")
     except OSError as exc:
         raise WorldError(f"{source}: cannot read world file: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise WorldError(f"{source}: not a UTF-8 text file (byte {exc.start}): a world file is "
+                         "TOML text") from None
     return parse_world(text, source)
