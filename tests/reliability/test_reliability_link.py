@@ -73,8 +73,8 @@ def test_noisy_link_circle_completes_without_contact(
     crashes, counts what it rejected, and the circle (with an unforeseen pillar beside it) is
     completed without contact according to the emulator's truth log."""
     world = circle_world(tmp_path)
-    # At 5x, not 10x: the pillar leaves the body 8 mm on the path, and at 10x the daemon's wall-clock
-    # latency becomes ten times as much robot time, which clipped it in about one run in four.
+    # At 5x, not 10x: the pillar leaves the body 8 mm on the path, and at 10x the daemon's
+    # wall-clock latency becomes ten times as much robot time, which clipped it in 1 run of 4.
     sim = start_sim(tmp_path, world, fault="corrupt=0.01,drop-sip=0.05", pty=pty,
                     speed=5.0, extra=["--seed", "7"])
     cleanup.append(sim)
