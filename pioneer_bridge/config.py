@@ -104,6 +104,8 @@ class DaemonConfig:
     controller: str = "default"        # "paper", "default" or a TOML file path
     path: PathSource = field(default_factory=PathSource)
     log_dir: Path = DEFAULT_LOG_DIR
+    log_rotate_mb: float | None = None     # start a new log file past this size (None: never)
+    log_rotate_hours: float | None = None  # start a new log file past this age (None: never)
     socket: Path | None = None        # None: no control socket
     limits: Limits = field(default_factory=Limits)
     safety: Safety = field(default_factory=Safety)
@@ -115,7 +117,7 @@ _TABLES: dict[str, set[str]] = {
              "max_reconnects"},
     "controller": {"config"},
     "path": set(),  # checked separately: world | csv | a shape table
-    "log": {"dir"},
+    "log": {"dir", "rotate_mb", "rotate_hours"},
     "control": {"socket"},
     "limits": {f.name for f in Limits.__dataclass_fields__.values()},
     "safety": {f.name for f in Safety.__dataclass_fields__.values()},
@@ -262,7 +264,10 @@ def parse_config(data: Mapping[str, Any], file: Path) -> DaemonConfig:
 
     path = _parse_path(reader("path"), base)
 
-    log_dir = reader("log").path("dir", base) or DEFAULT_LOG_DIR
+    log_r = reader("log")
+    log_dir = log_r.path("dir", base) or DEFAULT_LOG_DIR
+    log_rotate_mb = log_r.number("rotate_mb", 0.0) or None
+    log_rotate_hours = log_r.number("rotate_hours", 0.0) or None
     socket = reader("control").path("socket", base)
 
     lim_r = reader("limits")
@@ -284,7 +289,9 @@ def parse_config(data: Mapping[str, Any], file: Path) -> DaemonConfig:
         raise link_r.fail("link_lost_s", f"must be longer than [safety] sip_stale_s "
                                          f"({safety.sip_stale_s})")
     return DaemonConfig(source=file, model=model, start=start, link=link, controller=controller,
-                        path=path, log_dir=log_dir, socket=socket, limits=limits, safety=safety)
+                        path=path, log_dir=log_dir, log_rotate_mb=log_rotate_mb,
+                        log_rotate_hours=log_rotate_hours, socket=socket, limits=limits,
+                        safety=safety)
 
 
 def _check_model(reader: _Reader, model: str) -> str:

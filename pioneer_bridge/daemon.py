@@ -281,6 +281,10 @@ class Daemon:
                 reference=None if plan.trajectory is None else plan.trajectory.points(),
                 obstacles=obstacles_from_world(plan.world) if plan.world is not None else None,
                 robot_model=model,
+                max_bytes=(None if self.cfg.log_rotate_mb is None
+                           else int(self.cfg.log_rotate_mb * 1_000_000)),
+                max_age_s=(None if self.cfg.log_rotate_hours is None
+                           else self.cfg.log_rotate_hours * 3600.0),
                 metadata={"path": plan.description, "link": str(self.cfg.link.url),
                           "controller": plan.controller.name})
         except (OSError, ValueError) as exc:

@@ -136,3 +136,12 @@ def test_the_shipped_example_configuration_loads() -> None:
     assert cfg.link.url == SerialUrl("/dev/pioneer")
     assert cfg.controller == "default"
     assert cfg.safety.sip_stale_s == 0.3
+
+
+def test_log_rotation_is_off_by_default_and_read_from_the_log_table(tmp_path: Path) -> None:
+    assert load_config(_write(tmp_path, ""), explicit=True).log_rotate_mb is None
+    cfg = load_config(_write(tmp_path, "[log]\nrotate_mb = 50\nrotate_hours = 0.5\n"),
+                      explicit=True)
+    assert (cfg.log_rotate_mb, cfg.log_rotate_hours) == (50.0, 0.5)
+    with pytest.raises(ConfigError, match=r"\[log\] rotate_mb"):
+        load_config(_write(tmp_path, "[log]\nrotate_mb = -1\n"), explicit=True)
