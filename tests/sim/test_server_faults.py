@@ -5,73 +5,19 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from server_link import Link, make_server
 
 from protocol import (
     Command,
     ResetPacket,
-    RobotPacket,
     Sip,
     StreamDecoder,
     SyncReply,
-    decode_packet,
     encode_command,
 )
 from protocol.handshake import Handshake, HandshakeState
 from sim.faults import FaultSpec, parse_fault_spec
-from sim.robot import SimRobot
-from sim.server import RobotServer, ServerConfig, SessionState
-from sim.world import load_world
-
-EMPTY_WORLD = """
-[robot]
-model = "p2de"
-start = [0.0, 0.0, 0.0]
-"""
-
-
-class Link:
-    """A client talking to a RobotServer in simulated time (as in test_server.py)."""
-
-    def __init__(self, server: RobotServer) -> None:
-        self.server = server
-        self.decoder = StreamDecoder()
-        self.t = 0.0
-        self.packets: list[tuple[float, RobotPacket]] = []
-
-    def _collect(self) -> list[RobotPacket]:
-        out = [decode_packet(b) for b in self.decoder.feed(self.server.advance(self.t))]
-        self.packets.extend((self.t, p) for p in out)
-        return out
-
-    def connect(self) -> None:
-        self.server.connect(self.t)
-
-    def send(self, command: int, arg: int | bytes | str | None = None) -> list[RobotPacket]:
-        self.server.receive_bytes(encode_command(command, arg), self.t)
-        return self._collect()
-
-    def run(self, seconds: float, pulse_s: float | None = 0.5) -> list[RobotPacket]:
-        """Advance ``seconds`` following the server's deadlines, sending PULSE every pulse_s."""
-        end = self.t + seconds
-        out: list[RobotPacket] = []
-        next_pulse = self.t + pulse_s if pulse_s else float("inf")
-        while self.t < end - 1e-9:
-            self.t = min(end, self.server.next_deadline(), next_pulse)
-            if pulse_s and self.t >= next_pulse - 1e-9:
-                self.server.receive_bytes(encode_command(Command.PULSE), self.t)
-                next_pulse += pulse_s
-            out.extend(self._collect())
-        return out
-
-    @staticmethod
-    def sips(packets: list[RobotPacket]) -> list[Sip]:
-        return [p for p in packets if isinstance(p, Sip)]
-
-    def open(self) -> None:
-        self.connect()
-        for k in (0, 1, 2):
-            assert self.send(k), f"no reply to SYNC{k}"
-        self.send(Command.OPEN, 1)
+from sim.server import ServerConfig, SessionState
 
 
 def state(link: Link) -> SessionState:
@@ -79,10 +25,7 @@ def state(link: Link) -> SessionState:
 
 
 def faulty(tmp_path: Path, spec: str, seed: int = 0) -> Link:
-    world_file = tmp_path / "world.toml"
-    world_file.write_text(EMPTY_WORLD)
-    robot = SimRobot(load_world(world_file), sonar_count=8, seed=seed)
-    return Link(RobotServer(robot, ServerConfig(faults=parse_fault_spec(spec), seed=seed)))
+    return Link(make_server(tmp_path, robot_seed=seed, faults=parse_fault_spec(spec), seed=seed))
 
 
 def sip_times(link: Link) -> list[float]:
