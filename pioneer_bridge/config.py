@@ -81,7 +81,11 @@ class Safety:
     """When the loop stops the robot, and when the link is declared lost."""
 
     sip_stale_s: float = 0.3          # stop (VEL 0, RVEL 0) after this long without a SIP
-    sonar_max_age_s: float = 1.0      # stop if a front sonar reading is older than this
+    # Stop if a front sonar reading is older than this: six firings 320 ms apart (docs/p2os.md
+    # §6.3) missed in a row mean a sonar that stopped. At 1 s, three readings lost with their
+    # SIPs stopped the robot: on a link losing 45 % of its SIPs, 28 % of the cycles. Lost
+    # readings are the envelope's business (speed from freshness, docs/envelope.md).
+    sonar_max_age_s: float = 2.0
     stop_on_stall: bool = True
     resend_s: float = 0.5             # re-send VEL/RVEL at least this often while moving (§2.3)
 

@@ -244,6 +244,7 @@ class Navigator:
             groups_mm=groups,
             switches=state.switches,
             global_search=result.global_search,
+            to_go_mm=max(0, self.trajectory.n - result.i_min) * self.trajectory.spacing_mm,
         )
 
     def _past_end(self, inp: NavInput, result: SearchResult) -> bool:

@@ -91,3 +91,4 @@ class NavOutput:
     groups_mm: tuple[float, float, float] | None = None  # right, front, left
     switches: int = 0
     global_search: str | None = None  # "start" / "re-search" when the search went global
+    to_go_mm: float | None = None  # path left from the closest point to G_N (None: not known)

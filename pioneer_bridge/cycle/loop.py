@@ -15,8 +15,10 @@ many robots' navigators in one batched evaluation between them:
 2. the navigator steps (the paper's supervisor and fuzzy controllers);
 3. `decide`: apply the safety stops (`pioneer_bridge.cycle.safety`), clamp to the configured
    limits, and decide whether VEL/RVEL must be (re-)sent: every cycle while moving, so the
-   firmware watchdog (§2.3) sees traffic only while this loop is alive; when standing still, on
-   change and then every ``resend_s``. There is no separate PULSE timer anywhere: if this loop
+   firmware watchdog (§2.3) sees traffic only while this loop is alive; a stop, every cycle
+   until the SIP reports both wheels at rest (a stop lost on a noisy link is repeated within
+   one cycle, not after ``resend_s``); when standing still, on change and then every
+   ``resend_s``. There is no separate PULSE timer anywhere: if this loop
    stalls, the robot's own watchdog stops it.
 
 When SIPs stop coming, `on_quiet` (called by the reader's timer) says once when to stop.
@@ -65,6 +67,14 @@ MOVING = (Mode.TRACK, Mode.AVOID, Mode.TELEOP, Mode.ESCAPE)
 #: cycle's own processing: the bytes on the wire both ways (a SIP with 8 readings is ~65 bytes,
 #: ~70 ms at 9600 baud) and the robot's servo tick. The envelope sweeps the body over it.
 LINK_DELAY_S = 0.1
+#: Wheel speeds (SIP) above these mean the robot still rolls: a stop is re-sent every cycle
+#: until it is at rest. One encoder count of jitter stays below them.
+ROLLING_MM_S = 2.0
+ROLLING_DEG_S = 1.0
+#: On the way to the path's end the forward speed is held to what brakes (at the configured
+#: deceleration) within the path left plus this much: the robot arrives slowly and stops
+#: within half the 200 mm goal circle, instead of coasting its braking distance past G_N.
+ARRIVAL_SLACK_MM = 100.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -286,6 +296,8 @@ class ControlLoop:
             assert nav is not None
             v = clamp(nav.v_mm_s, self.limits.max_vel_mm_s)
             w = clamp(nav.w_deg_s, self.limits.max_rvel_deg_s)
+            if nav.to_go_mm is not None:
+                v = min(v, arrival_speed_mm_s(nav.to_go_mm, self.limits.decel_mm_s2))
             mode = nav.mode if nav.mode in MOVING else Mode.STOP
             stop = nav.stop if mode in (Mode.STOP, Mode.ESCAPE) else None
             if mode is Mode.STOP:
@@ -294,7 +306,10 @@ class ControlLoop:
                 verdict = self._limit(v, w, sip)
                 v, w = verdict.v_mm_s, verdict.w_deg_s
             vel, rvel = round(v), round(w)
-        commands = self._enable_commands(sip, now_s) + self._commands(vel, rvel, now_s)
+        rolling = (abs(sip_trans_vel_mm_s(sip, self.params)) > ROLLING_MM_S
+                   or abs(sip_rot_vel_deg_s(sip, self.params)) > ROLLING_DEG_S)
+        commands = (self._enable_commands(sip, now_s)
+                    + self._commands(vel, rvel, now_s, rolling=rolling))
         self.last_mode = mode
         self.last_stop = stop
         return CycleOutput(
@@ -462,8 +477,10 @@ class ControlLoop:
         self._enable_sent_s = now_s
         return encode_command(Command.ENABLE, 1)
 
-    def _commands(self, vel: int, rvel: int, now_s: float) -> bytes:
-        moving = (vel, rvel) != (0, 0)
+    def _commands(self, vel: int, rvel: int, now_s: float, *, rolling: bool) -> bytes:
+        """VEL and RVEL when due: on change, every cycle while commanded to move or while the
+        robot still rolls (``rolling``: the SIP's wheel speeds), else every ``resend_s``."""
+        moving = (vel, rvel) != (0, 0) or rolling
         due = (self._last_sent != (vel, rvel) or moving or self._last_sent_s is None
                or now_s - self._last_sent_s >= self.safety_cfg.resend_s)
         if not due:
@@ -471,6 +488,12 @@ class ControlLoop:
         self._last_sent = (vel, rvel)
         self._last_sent_s = now_s
         return encode_command(Command.VEL, vel) + encode_command(Command.RVEL, rvel)
+
+
+def arrival_speed_mm_s(to_go_mm: float, decel_mm_s2: float) -> float:
+    """The forward speed from which braking at ``decel_mm_s2`` stops within ``to_go_mm`` of
+    path plus `ARRIVAL_SLACK_MM`."""
+    return math.sqrt(2.0 * decel_mm_s2 * (max(to_go_mm, 0.0) + ARRIVAL_SLACK_MM))
 
 
 def battery_v(sip: Sip) -> float | None:

@@ -7,7 +7,7 @@ import pytest
 
 from pioneer_bridge.config import Limits, Safety, StartPose
 from pioneer_bridge.control.types import Mode, NavInput, NavOutput, Stop, StopReason
-from pioneer_bridge.cycle.loop import ControlLoop
+from pioneer_bridge.cycle.loop import ControlLoop, arrival_speed_mm_s
 from pioneer_bridge.logs.record import CYCLE_FIELDS, CycleRecord
 from protocol import Command, Sip, SonarReading, StreamDecoder, decode_command, robot_params
 
@@ -103,6 +103,21 @@ def test_standing_still_resends_only_after_resend_s() -> None:
     assert loop.on_sip(Sip(flags=MOTORS_ON), 0.4).commands == b""
     assert _commands(loop.on_sip(Sip(flags=MOTORS_ON), 0.6).commands) == [("VEL", 0), ("RVEL", 0)]
 
+
+def test_a_stop_is_resent_every_cycle_until_the_wheels_are_at_rest() -> None:
+    # A stop lost on a noisy link must not leave the robot rolling for resend_s.
+    loop = _loop(Scripted(Out(300.0, 0.0), Out(0.0, 0.0)), resend_s=0.5)
+    loop.on_sip(Sip(flags=MOTORS_ON), 0.0)
+    rolling = Sip(flags=MOTORS_ON, left_vel_raw=250, right_vel_raw=250)
+    for k in range(1, 4):  # the robot still reports 250 mm/s: the stop goes out each cycle
+        out = loop.on_sip(rolling, k * 0.1)
+        assert _commands(out.commands) == [("VEL", 0), ("RVEL", 0)]
+    turning = Sip(flags=MOTORS_ON, left_vel_raw=-40, right_vel_raw=40)  # on the spot
+    assert _commands(loop.on_sip(turning, 0.4).commands) == [("VEL", 0), ("RVEL", 0)]
+    # At rest: the resend_s rule again, counted from the last stop sent (0.4 s).
+    assert loop.on_sip(Sip(flags=MOTORS_ON), 0.5).commands == b""
+    assert loop.on_sip(Sip(flags=MOTORS_ON), 0.8).commands == b""
+    assert _commands(loop.on_sip(Sip(flags=MOTORS_ON), 0.95).commands) == [("VEL", 0), ("RVEL", 0)]
 
 def test_estop_and_stall_stop_the_robot_and_fresh_data_resumes() -> None:
     loop = _loop(Scripted(Out(300.0, 10.0)))
@@ -246,3 +261,29 @@ def test_teleop_drives_by_requests_with_a_dead_man() -> None:
     assert out.stop == Stop(StopReason.ESTOP)
     loop.set_teleop(False)
     assert loop.on_sip(Sip(flags=MOTORS_ON), 0.8).mode == "track"
+
+
+def test_the_forward_speed_is_held_to_what_stops_at_the_end_of_the_path() -> None:
+    # [limits] decel_mm_s2 = 300 (the default): from v the robot brakes within v^2 / 600 mm.
+    def sent_vel(to_go_mm: float | None) -> int | None:
+        out = NavOutput(v_mm_s=400.0, w_deg_s=0.0, mode=Mode.TRACK, i_min=4, to_go_mm=to_go_mm)
+        loop = _loop(Scripted(out))
+        return dict(_commands(loop.on_sip(Sip(flags=MOTORS_ON), 0.0).commands))["VEL"]
+
+    assert sent_vel(None) == 400 and sent_vel(5000.0) == 400  # far from the end: the clamp only
+    assert sent_vel(100.0) == round(math.sqrt(2 * 300 * (100 + 100)))  # 346 mm/s
+    assert sent_vel(0.0) == round(math.sqrt(2 * 300 * 100))  # at G_N: 245 mm/s, 100 mm to stop
+    assert arrival_speed_mm_s(-50.0, 300.0) == arrival_speed_mm_s(0.0, 300.0)
+
+
+def test_by_default_only_a_sonar_silent_for_six_firings_stops_the_robot() -> None:
+    # Readings lost with their SIPs (three in a row: 1 s) are no reason to stop; a sonar that
+    # has not reported for 2 s (six firings 320 ms apart) has stopped working.
+    loop = ControlLoop(P2DE, start=ORIGIN, limits=Limits(), safety_cfg=Safety(),
+                       navigator=Scripted(Out(300.0, 0.0)), trajectory_len=11)
+    ring = tuple(SonarReading(i, 900) for i in range(8))
+    loop.on_sip(Sip(flags=MOTORS_ON, sonar=ring), 0.0)
+    assert loop.on_sip(Sip(flags=MOTORS_ON, sonar=ring[1:]), 1.5).mode == "track"  # sonar 0: 1.5 s
+    out = loop.on_sip(Sip(flags=MOTORS_ON, sonar=ring[1:]), 2.1)
+    assert out.mode == "stop" and out.stop is not None
+    assert out.stop == Stop(StopReason.SONAR_STALE, "sonar 0 older than 2000 ms")
