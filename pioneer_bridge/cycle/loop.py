@@ -424,7 +424,7 @@ class ControlLoop:
             path_done=self.path_done and not self.teleop,
             has_path=self.navigator is not None or self.teleop,
             motors_enabled=sip.motors_enabled, motors_detail=self._motors_detail(),
-            battery_detail=self._battery_stop)
+            battery_detail=self._battery_stop, time_rate=self.clock.rate)
 
     def _limit(self, v: float, w: float, sip: Sip) -> Verdict:
         """The envelope's last word on (v, w): the body swept over the data's age, the latency

@@ -37,6 +37,11 @@ class SafetyInput:
     motors_detail: str | None = None
     #: the battery stop, latched by the cycle (the voltage it saw and the shutdown voltage)
     battery_detail: str | None = None
+    #: robot seconds per host second (`pioneer_bridge.cycle.clock.RobotClock.rate`): a sonar's
+    #: age counts in robot time, the time its firing schedule runs on, so that an emulator at
+    #: ``--speed K`` is held to the same rule as the robot (the SIP's own staleness is a
+    #: property of the link and stays on the host clock)
+    time_rate: float = 1.0
 
 
 def check(inp: SafetyInput, cfg: Safety) -> Stop | None:
@@ -71,11 +76,12 @@ def check(inp: SafetyInput, cfg: Safety) -> Stop | None:
 
 
 def stale_sonars(inp: SafetyInput, max_age_s: float) -> list[int]:
-    """Indices of sonars whose latest reading is older than ``max_age_s``.
+    """Indices of sonars whose latest reading is older than ``max_age_s`` of robot time (host
+    ages times ``time_rate``).
 
     A sonar with no reading yet is as old as the session, so the robot may start moving before
     the whole ring has fired once, but not drive for long on a ring that never reports.
     """
     session_age_s = inp.now_s - inp.session_start_s
     return [index for index, age in enumerate(inp.sonar_age_s)
-            if (session_age_s if age is None else age) > max_age_s]
+            if (session_age_s if age is None else age) * inp.time_rate > max_age_s]

@@ -287,3 +287,24 @@ def test_by_default_only_a_sonar_silent_for_six_firings_stops_the_robot() -> Non
     out = loop.on_sip(Sip(flags=MOTORS_ON, sonar=ring[1:]), 2.1)
     assert out.mode == "stop" and out.stop is not None
     assert out.stop == Stop(StopReason.SONAR_STALE, "sonar 0 older than 2000 ms")
+
+
+def test_a_sonar_is_stale_by_robot_time_against_an_emulator_at_ten_times_speed() -> None:
+    # SIPs every 10 ms of host time, as from `pioneer-sim --speed 10`: the robot clock's rate
+    # is 10, so 0.25 s of host time is 2.5 s of the robot's, past the 2 s limit.
+    loop = ControlLoop(P2DE, start=ORIGIN, limits=Limits(), safety_cfg=Safety(),
+                       navigator=Scripted(Out(300.0, 0.0)), trajectory_len=11)
+    ring = tuple(SonarReading(i, 900) for i in range(8))
+    t = 0.0
+    for _ in range(30):  # the clock learns the rate; every sonar keeps reporting
+        out = loop.on_sip(Sip(flags=MOTORS_ON, sonar=ring), t)
+        t += 0.01
+    assert out.mode == "track" and loop.clock.rate == pytest.approx(10.0)
+    for _ in range(15):  # sonar 0 silent for 0.15 s host = 1.5 s robot: still driving
+        out = loop.on_sip(Sip(flags=MOTORS_ON, sonar=ring[1:]), t)
+        t += 0.01
+    assert out.mode == "track"
+    for _ in range(10):  # 0.25 s host = 2.5 s robot
+        out = loop.on_sip(Sip(flags=MOTORS_ON, sonar=ring[1:]), t)
+        t += 0.01
+    assert out.stop is not None and out.stop.reason is StopReason.SONAR_STALE
