@@ -5,10 +5,11 @@
 OUT_DIR is a ``pioneer-bridge bench --suite stress`` output folder with its run logs (the
 default; not ``--no-logs``). Each passage is a pair of obstacles facing each other across the
 reference (``passage-left-K`` / ``passage-right-K+1`` in the world file, written by
-``pioneer_bridge.bench.stress``). Its room is the smaller of the two sides' spare: the distance between obstacle and reference
-less half the body's width. A passage counts as passed when its run completed, or when the
-run's last pose is nearer a reference sample beyond the passage than one before it. Runs
-that ended before reaching a passage do not count for it.
+``pioneer_bridge.bench.stress``). Its room is the smaller of the two sides' spare: the
+distance between obstacle and reference less half the body's width. A passage counts as
+passed when its run completed, or when the run's last pose is nearer a reference sample
+beyond the passage than one before it. Runs that ended more than a metre before a passage do
+not count for it.
 """
 
 from __future__ import annotations
