@@ -207,9 +207,8 @@ class Daemon:
                 log.error("robot does not fit the plan", error=str(exc))
                 return 2
             assert self.loop is not None
-            session = Session(link, self.loop, sip_stale_s=self.cfg.safety.sip_stale_s,
-                              link_lost_s=link_cfg.link_lost_s, latency=self.latency,
-                              on_cycle=self._on_cycle, on_event=self._event,
+            session = Session(link, self.loop, link_lost_s=link_cfg.link_lost_s,
+                              latency=self.latency, on_cycle=self._on_cycle, on_event=self._event,
                               end_when_done=self.until_done)
             self.session = session
             try:

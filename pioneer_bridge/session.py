@@ -4,7 +4,9 @@ The reader waits for bytes with a deadline. Every chunk is time-stamped on arriv
 (`pioneer_bridge.transport`), decoded, and each SIP runs one `ControlLoop` cycle whose commands
 are written at once; the latency from arrival to write is measured there. When no SIP comes:
 
-- after ``sip_stale_s`` (300 ms) the robot is told to stop (VEL 0, RVEL 0), once;
+- after ``sip_stale_s`` (300 ms of robot time: `ControlLoop.sip_stale_host_s`, 30 ms of host
+  time against an emulator at ten times real time) the robot is told to stop (VEL 0, RVEL 0),
+  once;
 - after ``link_lost_s`` the session ends as "link lost".
 
 End of stream and a 0xFF/0xFE reset packet (docs/p2os.md §5.3) end it the same way: every failure is
@@ -42,12 +44,11 @@ EventSink = Callable[[str, str], None]
 class Session:
     """Run the control loop on one open `Link` until it fails or the path is done."""
 
-    def __init__(self, link: Link, loop: ControlLoop, *, sip_stale_s: float, link_lost_s: float,
+    def __init__(self, link: Link, loop: ControlLoop, *, link_lost_s: float,
                  latency: LatencyStats, on_cycle: CycleSink, on_event: EventSink,
                  end_when_done: bool = False) -> None:
         self.link = link
         self.loop = loop
-        self.sip_stale_s = sip_stale_s
         self.link_lost_s = link_lost_s
         self.latency = latency
         self.on_cycle = on_cycle
@@ -82,7 +83,8 @@ class Session:
                 self._write(commands)
                 stale_sent = True
                 self.on_event("warning", f"stop: {stop}")
-            deadline_s = self._last_sip_s + (self.link_lost_s if stale_sent else self.sip_stale_s)
+            deadline_s = self._last_sip_s + (self.link_lost_s if stale_sent
+                                             else self.loop.sip_stale_host_s)
             try:
                 async with asyncio.timeout(max(0.0, deadline_s - time.monotonic())):
                     arrival_ns, data = await transport.read()

@@ -317,16 +317,23 @@ class ControlLoop:
             stop=stop, nav=nav, verdict=verdict, sip=sip, now_s=now_s, cycle=self.cycles,
             robot_t_s=self.robot_t_s)
 
+    @property
+    def sip_stale_host_s(self) -> float:
+        """``sip_stale_s`` of robot time in host seconds: how long the reader may wait for a SIP
+        before `on_quiet` stops the robot (shorter against an emulator faster than real time)."""
+        return self.safety_cfg.sip_stale_s / max(1.0, self.clock.rate)
+
     def on_quiet(self, now_s: float) -> tuple[Stop, bytes] | None:
         """No SIP lately: the stop and its VEL 0 / RVEL 0 bytes, once per quiet spell, as soon
-        as the last SIP is older than ``sip_stale_s`` (the robot's own watchdog would stop it
-        only after about 2 s, §2.3); None otherwise."""
+        as the last SIP is older than ``sip_stale_s`` of robot time (the robot's own watchdog
+        would stop it only after about 2 s, §2.3); None otherwise."""
         last_s = self._session_start_s if self._last_sip_s is None else self._last_sip_s
-        if self._quiet_stop_sent or now_s - last_s <= self.safety_cfg.sip_stale_s:
+        if self._quiet_stop_sent or now_s - last_s <= self.sip_stale_host_s:
             return None
         stop = safety.check(safety.SafetyInput(now_s=now_s, link_up=True,
                                                last_sip_s=self._last_sip_s,
-                                               session_start_s=self._session_start_s),
+                                               session_start_s=self._session_start_s,
+                                               time_rate=self.clock.rate),
                             self.safety_cfg)
         if stop is None or stop.reason is not StopReason.SIP_STALE:
             return None

@@ -37,10 +37,10 @@ class SafetyInput:
     motors_detail: str | None = None
     #: the battery stop, latched by the cycle (the voltage it saw and the shutdown voltage)
     battery_detail: str | None = None
-    #: robot seconds per host second (`pioneer_bridge.cycle.clock.RobotClock.rate`): a sonar's
-    #: age counts in robot time, the time its firing schedule runs on, so that an emulator at
-    #: ``--speed K`` is held to the same rule as the robot (the SIP's own staleness is a
-    #: property of the link and stays on the host clock)
+    #: robot seconds per host second (`pioneer_bridge.cycle.clock.RobotClock.rate`), taken as at
+    #: least 1: the last SIP's age and the sonars' ages count in robot time, the time the robot
+    #: drives and its sonars fire on, so that an emulator at ``--speed K`` is held to the same
+    #: rules as the robot (on a robot the rate is 1, and a low estimate never delays a stop)
     time_rate: float = 1.0
 
 
@@ -48,8 +48,9 @@ def check(inp: SafetyInput, cfg: Safety) -> Stop | None:
     """The first reason to stop that applies, or None (the robot may move)."""
     if not inp.link_up:
         return Stop(StopReason.LINK_DOWN)
-    if inp.last_sip_s is None or inp.now_s - inp.last_sip_s > cfg.sip_stale_s:
-        age = None if inp.last_sip_s is None else inp.now_s - inp.last_sip_s
+    rate = max(1.0, inp.time_rate)
+    if inp.last_sip_s is None or (inp.now_s - inp.last_sip_s) * rate > cfg.sip_stale_s:
+        age = None if inp.last_sip_s is None else (inp.now_s - inp.last_sip_s) * rate
         detail = "no SIP yet" if age is None else f"last SIP {age * 1000:.0f} ms ago"
         return Stop(StopReason.SIP_STALE, detail)
     if inp.estop:
@@ -77,11 +78,11 @@ def check(inp: SafetyInput, cfg: Safety) -> Stop | None:
 
 def stale_sonars(inp: SafetyInput, max_age_s: float) -> list[int]:
     """Indices of sonars whose latest reading is older than ``max_age_s`` of robot time (host
-    ages times ``time_rate``).
+    ages times ``time_rate``, at least 1).
 
     A sonar with no reading yet is as old as the session, so the robot may start moving before
     the whole ring has fired once, but not drive for long on a ring that never reports.
     """
     session_age_s = inp.now_s - inp.session_start_s
     return [index for index, age in enumerate(inp.sonar_age_s)
-            if (session_age_s if age is None else age) * inp.time_rate > max_age_s]
+            if (session_age_s if age is None else age) * max(1.0, inp.time_rate) > max_age_s]

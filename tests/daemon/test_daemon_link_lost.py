@@ -102,7 +102,7 @@ def test_the_session_ends_with_the_os_error_as_its_reason() -> None:
         link = Link(transport=transport, decoder=StreamDecoder(),
                     identity=RobotIdentity("sim", "Pioneer", "p2de"), config=None,
                     url=SerialUrl(device, 9600), baud=9600)
-        session = Session(link, loop, sip_stale_s=5.0, link_lost_s=10.0,
+        session = Session(link, loop, link_lost_s=10.0,
                           latency=LatencyStats(), on_cycle=lambda *_: None,
                           on_event=lambda *_: None)
         running = asyncio.create_task(session.run())
