@@ -9,7 +9,11 @@ lossy link some SIPs never arrive. Robot time is therefore counted in SIP period
   near zero (lost SIPs make some intervals two or three periods long; at the noisy link's
   loss of up to about 45 %, more than 35 % of the intervals are still one period), and the
   median time two SIPs take, halved (so SIPs the host delivers together, one read bringing
-  two, one interval near zero and the next two periods long, do not move it either);
+  two, one interval near zero and the next two periods long, do not move it either). "Near
+  zero" is against the previous estimate, and two-SIP times near zero are left out too: after
+  the daemon stalled, the SIPs queued meanwhile arrive in one burst, and a window full of
+  them must not make robot time race: with fewer than ``warm_up`` intervals left in the
+  window, the estimate holds;
 - robot time advances by each host interval times the rate that period gives, so a gap of lost
   SIPs counts as the time it lasted, and jitter in arrival times does not add up;
 - until ``warm_up`` spans have been seen the rate is taken as 1 (the first SIPs of a session
@@ -41,18 +45,27 @@ class RobotClock:
         self.warm_up = warm_up
         self.robot_s = 0.0
         self._arrivals: deque[float] = deque(maxlen=window + 2)
+        self._period: float | None = None  # the last estimate (bursts are judged against it)
 
     @property
     def host_period_s(self) -> float | None:
         """One SIP period on the host's clock; None before the warm-up is over."""
+        return self._period
+
+    def _estimate(self) -> float | None:
+        """The period from the arrivals in the window (module docstring)."""
         a = self._arrivals
         if len(a) < self.warm_up + 2:
             return None
-        pairs = statistics.median((a[i] - a[i - 2]) / 2.0 for i in range(2, len(a)))
+        halves = [(a[i] - a[i - 2]) / 2.0 for i in range(2, len(a))]
+        ref = self._period if self._period is not None else statistics.median(halves)
+        halves = [h for h in halves if h >= 0.3 * ref]  # not two SIPs of one burst
         singles = [a[i] - a[i - 1] for i in range(1, len(a))]
-        apart = [d for d in singles if d >= 0.3 * pairs]  # not delivered together
-        period = min(pairs, _quantile(apart, 0.35)) if apart else pairs
-        return period if period > 0.0 else None
+        apart = [d for d in singles if d >= 0.3 * ref]  # not delivered together
+        if min(len(halves), len(apart)) < self.warm_up:
+            return self._period  # a window mostly of one burst says nothing new
+        period = min(statistics.median(halves), _quantile(apart, 0.35))
+        return period if period > 0.0 else self._period
 
     @property
     def rate(self) -> float:
@@ -68,8 +81,10 @@ class RobotClock:
         self._arrivals.append(host_s)
         if last is not None and host_s > last:
             self.robot_s += (host_s - last) * rate
+        self._period = self._estimate()
         return self.robot_s
 
     def restart(self) -> None:
         """A new session: the gap before it is not robot time the cycle saw (time goes on)."""
         self._arrivals.clear()
+        self._period = None

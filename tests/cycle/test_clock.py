@@ -62,3 +62,24 @@ def test_a_new_session_does_not_count_the_gap_as_robot_time() -> None:
     clock.restart()
     assert clock.on_sip(60.0) == pytest.approx(0.9)
     assert clock.on_sip(60.1) == pytest.approx(1.0)
+
+
+def test_a_burst_of_queued_sips_after_a_stall_does_not_make_robot_time_race() -> None:
+    # pioneer-sim --speed 10: a SIP every 10 ms of host time. The daemon stalls for 1 s; the
+    # 100 SIPs sent meanwhile arrive together, then the stream goes on as before.
+    clock, t = RobotClock(), 0.0
+    for _ in range(40):
+        clock.on_sip(t)
+        t += 0.01
+    before = clock.on_sip(t)
+    t += 1.0
+    for k in range(100):
+        clock.on_sip(t + k * 1e-5)
+        assert clock.rate == pytest.approx(10.0, rel=0.05)
+    t += 0.01
+    for _ in range(100):
+        clock.on_sip(t)
+        assert clock.rate == pytest.approx(10.0, rel=0.05)
+        t += 0.01
+    # The stall counts as the 10 s of robot time it lasted, the burst as nothing more.
+    assert clock.robot_s - before == pytest.approx(10.0 + 100 * 0.1, rel=0.05)
