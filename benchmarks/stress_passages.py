@@ -25,7 +25,7 @@ from pioneer_bridge.bench.stress import ROBOT_MODEL, followed_reference, path_di
 from pioneer_bridge.logs.reader import load_run
 from protocol.robots import robot_params
 from sim.geometry import bounding_circle
-from sim.world import load_world
+from sim.world import Obstacle, PolylinePath, load_world
 
 BANDS_MM = ((100.0, 125.0), (125.0, 150.0), (150.0, 200.0), (200.0, 260.0))
 
@@ -33,10 +33,11 @@ BANDS_MM = ((100.0, 125.0), (125.0, 150.0), (150.0, 200.0), (200.0, 260.0))
 def passages(world_path: Path) -> tuple[np.ndarray, list[tuple[float, int]]]:
     """The followed reference (N, 2) and each passage's (room mm, nearest reference sample)."""
     world = load_world(world_path)
-    assert world.path is not None
+    if not isinstance(world.path, PolylinePath):
+        raise ValueError(f"{world_path}: not a stress world (its path is not a polyline)")
     ref = followed_reference([(float(x), float(y)) for x, y in world.path.points]).xy
     half = robot_params(ROBOT_MODEL).width_mm / 2.0
-    pairs: dict[int, list] = {}
+    pairs: dict[int, list[Obstacle]] = {}
     for o in world.obstacles:
         if o.name.startswith("passage-"):
             k = int(o.name.rsplit("-", 1)[1])

@@ -18,6 +18,7 @@ from typing import Any
 
 import pytest
 from reliability_helpers import (
+    SPEED,
     Event,
     circle_world,
     contacts,
@@ -234,12 +235,14 @@ def test_silence_stops_the_robot_within_300_ms_and_says_why(
     tmp_path: Path, cleanup: list[Any]
 ) -> None:
     """SIPs stop 5 s (simulated) into the run but the link stays open: the daemon writes VEL 0
-    and RVEL 0 within 300 ms of the last SIP and logs the reason; the link is then declared
-    lost (after link_lost_s), the daemon reconnects and finishes the path.
+    and RVEL 0 within 300 ms of robot time of the last SIP and logs the reason; the link is
+    then declared lost (after link_lost_s), the daemon reconnects and finishes the path.
 
-    The daemon's stale-SIP timer runs on its own (wall) clock, so the bound is checked on the
-    emulator's wall timestamps of the record: last SIP sent -> VEL 0 received, <= 300 ms plus
-    200 ms of slack for process scheduling on a loaded 2-core machine."""
+    The daemon's stale-SIP limit is robot time, which it measures on the SIP stream (at the
+    emulator's ten times real time, 30 ms of the daemon's clock). The bound is checked on the
+    emulator's wall timestamps of the record: last SIP sent -> VEL 0 received, no sooner than
+    300 ms of robot time, and no later than that plus 200 ms of wall time of slack for process
+    scheduling on a loaded 2-core machine."""
     world = circle_world(tmp_path, pillar=False)
     sim = start_sim(tmp_path, world, fault="stall-after=5")
     cleanup.append(sim)
@@ -262,7 +265,8 @@ def test_silence_stops_the_robot_within_300_ms_and_says_why(
     rvel0 = next(e for e in after if e.command == Command.RVEL and e.arg == 0)
     assert not any(is_motion(e) for e in after), "motion commanded on stale data"
     gap_s = max(vel0.wall_s, rvel0.wall_s) - last_sip.wall_s
-    assert gap_s + 0.02 >= 0.3 and gap_s <= 0.3 + 0.2, gap_s
+    stale_wall_s = 0.3 / SPEED
+    assert gap_s + 0.002 >= stale_wall_s and gap_s <= stale_wall_s + 0.2, gap_s
     assert daemon.has_event("no fresh SIP")
     (tmp_path / "measured-silence.json").write_text(json.dumps({"stop_after_wall_s": gap_s}))
 
