@@ -438,10 +438,19 @@ class ControlLoop:
         until the command acts and the braking after it, all in robot time."""
         assert self.envelope is not None
         latency_s = self.host_latency_s * self.clock.rate + LINK_DELAY_S
-        return self.envelope.limit(
-            v, w, pose=self.pose, v_meas_mm_s=sip_trans_vel_mm_s(sip, self.params),
-            w_meas_deg_s=sip_rot_vel_deg_s(sip, self.params),
-            age_s=self.clock.period_s / 2.0, latency_s=latency_s)
+        age_s = self.clock.period_s / 2.0
+        v_meas = sip_trans_vel_mm_s(sip, self.params)
+        w_meas = sip_rot_vel_deg_s(sip, self.params)
+        in_flight = None
+        if self._last_sent is not None:
+            # The robot keeps converging on the last command until this one acts.
+            react_s = age_s + latency_s
+            in_flight = (_toward(v_meas, self._last_sent[0], self.limits.accel_mm_s2 * react_s),
+                         _toward(w_meas, self._last_sent[1],
+                                 self.limits.rot_accel_deg_s2 * react_s))
+        return self.envelope.limit(v, w, pose=self.pose, v_meas_mm_s=v_meas,
+                                   w_meas_deg_s=w_meas, age_s=age_s, latency_s=latency_s,
+                                   in_flight=in_flight)
 
     def _teleop_output(self, now_s: float) -> NavOutput:
         drive = self._drive
@@ -495,6 +504,11 @@ class ControlLoop:
         self._last_sent = (vel, rvel)
         self._last_sent_s = now_s
         return encode_command(Command.VEL, vel) + encode_command(Command.RVEL, rvel)
+
+
+def _toward(value: float, target: float, step: float) -> float:
+    """``value`` moved toward ``target`` by at most ``step``."""
+    return value + max(-step, min(step, target - value))
 
 
 def arrival_speed_mm_s(to_go_mm: float, decel_mm_s2: float) -> float:
