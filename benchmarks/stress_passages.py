@@ -27,7 +27,8 @@ from protocol.robots import robot_params
 from sim.geometry import bounding_circle
 from sim.world import Obstacle, PolylinePath, load_world
 
-BANDS_MM = ((100.0, 125.0), (125.0, 150.0), (150.0, 200.0), (200.0, 260.0))
+# Room bands; the last one also takes the rare room just over 250 mm (rounding of the file).
+BANDS_MM = ((100.0, 125.0), (125.0, 150.0), (150.0, 200.0), (200.0, 250.0))
 
 
 def passages(world_path: Path) -> tuple[np.ndarray, list[tuple[float, int]]]:
