@@ -36,6 +36,7 @@ from pioneer_bridge.sdnotify import Notifier
 from protocol import (
     Command,
     Sip,
+    SonarReading,
     StreamDecoder,
     SyncReply,
     decode_command,
@@ -154,8 +155,9 @@ def test_hung_control_step_stops_watchdog_pings(
 
 
 class FakeRobot:
-    """A minimal P2OS robot on a TCP port: answers SYNC0/1/2, streams SIPs after OPEN, and
-    injects ``bad_frame`` after ``bad_after`` SIPs. Records the commands it receives."""
+    """A minimal P2OS robot on a TCP port: answers SYNC0/1/2, streams SIPs after OPEN (each
+    with one front sonar reading, the ring in turn, clear to 4 m, so that no sonar goes stale),
+    and injects ``bad_frame`` after ``bad_after`` SIPs. Records the commands it receives."""
 
     def __init__(self, bad_frame: bytes, bad_after: int = 20, sips: int = 80) -> None:
         self.bad_frame = bad_frame
@@ -204,7 +206,9 @@ class FakeRobot:
                 if opened and time.monotonic() >= next_sip:
                     next_sip += 0.01
                     sent += 1
-                    frame = encode_packet(Sip(type=0x32, battery_dv=130, flags=0x01))
+                    ping = SonarReading(sent % 8, 4000)
+                    frame = encode_packet(Sip(type=0x32, battery_dv=130, flags=0x01,
+                                              sonar=(ping,)))
                     if sent == self.bad_after:
                         frame = self.bad_frame + frame
                         self.bad_sent = True
