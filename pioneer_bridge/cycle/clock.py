@@ -59,9 +59,9 @@ class RobotClock:
             return None
         halves = [(a[i] - a[i - 2]) / 2.0 for i in range(2, len(a))]
         ref = self._period if self._period is not None else statistics.median(halves)
-        halves = [h for h in halves if h >= 0.3 * ref]  # not two SIPs of one burst
+        halves = [h for h in halves if h >= 0.5 * ref]  # not two SIPs of one burst
         singles = [a[i] - a[i - 1] for i in range(1, len(a))]
-        apart = [d for d in singles if d >= 0.3 * ref]  # not delivered together
+        apart = [d for d in singles if d >= 0.5 * ref]  # not delivered together
         if min(len(halves), len(apart)) < self.warm_up:
             return self._period  # a window mostly of one burst says nothing new
         period = min(statistics.median(halves), _quantile(apart, 0.35))
