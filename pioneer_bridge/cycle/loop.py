@@ -288,6 +288,8 @@ class ControlLoop:
                                 Stop(StopReason.BUMPER, bump.reason))
         stop = safety.check(self._safety_input(sip, now_s, escaping=bump is not None),
                             self.safety_cfg)
+        v_meas = sip_trans_vel_mm_s(sip, self.params)
+        w_meas = sip_rot_vel_deg_s(sip, self.params)
         verdict: Verdict | None = None
         if stop is not None:
             vel, rvel = 0, 0
@@ -303,11 +305,10 @@ class ControlLoop:
             if mode is Mode.STOP:
                 v = w = 0.0
             elif self.envelope is not None:
-                verdict = self._limit(v, w, sip)
+                verdict = self._limit(v, w, v_meas, w_meas)
                 v, w = verdict.v_mm_s, verdict.w_deg_s
             vel, rvel = round(v), round(w)
-        rolling = (abs(sip_trans_vel_mm_s(sip, self.params)) > ROLLING_MM_S
-                   or abs(sip_rot_vel_deg_s(sip, self.params)) > ROLLING_DEG_S)
+        rolling = abs(v_meas) > ROLLING_MM_S or abs(w_meas) > ROLLING_DEG_S
         commands = (self._enable_commands(sip, now_s)
                     + self._commands(vel, rvel, now_s, rolling=rolling))
         self.last_mode = mode
@@ -433,21 +434,16 @@ class ControlLoop:
             motors_enabled=sip.motors_enabled, motors_detail=self._motors_detail(),
             battery_detail=self._battery_stop, time_rate=self.clock.rate)
 
-    def _limit(self, v: float, w: float, sip: Sip) -> Verdict:
+    def _limit(self, v: float, w: float, v_meas: float, w_meas: float) -> Verdict:
         """The envelope's last word on (v, w): the body swept over the data's age, the latency
         until the command acts and the braking after it, all in robot time."""
         assert self.envelope is not None
         latency_s = self.host_latency_s * self.clock.rate + LINK_DELAY_S
         age_s = self.clock.period_s / 2.0
-        v_meas = sip_trans_vel_mm_s(sip, self.params)
-        w_meas = sip_rot_vel_deg_s(sip, self.params)
         in_flight = None
         if self._last_sent is not None:
-            # The robot keeps converging on the last command until this one acts.
-            react_s = age_s + latency_s
-            in_flight = (_toward(v_meas, self._last_sent[0], self.limits.accel_mm_s2 * react_s),
-                         _toward(w_meas, self._last_sent[1],
-                                 self.limits.rot_accel_deg_s2 * react_s))
+            in_flight = converging_speeds(v_meas, w_meas, self._last_sent, self.limits,
+                                          age_s + latency_s)
         return self.envelope.limit(v, w, pose=self.pose, v_meas_mm_s=v_meas,
                                    w_meas_deg_s=w_meas, age_s=age_s, latency_s=latency_s,
                                    in_flight=in_flight)
@@ -506,9 +502,16 @@ class ControlLoop:
         return encode_command(Command.VEL, vel) + encode_command(Command.RVEL, rvel)
 
 
-def _toward(value: float, target: float, step: float) -> float:
-    """``value`` moved toward ``target`` by at most ``step``."""
-    return value + max(-step, min(step, target - value))
+def converging_speeds(v_meas_mm_s: float, w_meas_deg_s: float, last_sent: tuple[int, int],
+                      limits: Limits, react_s: float) -> tuple[float, float]:
+    """The (v, w) the robot may reach within ``react_s``: the measured speeds moved toward the
+    last command sent, at most at the configured accelerations (the robot keeps converging on
+    that command until the next one acts)."""
+    def toward(value: float, target: float, step: float) -> float:
+        return value + max(-step, min(step, target - value))
+
+    return (toward(v_meas_mm_s, last_sent[0], limits.accel_mm_s2 * react_s),
+            toward(w_meas_deg_s, last_sent[1], limits.rot_accel_deg_s2 * react_s))
 
 
 def arrival_speed_mm_s(to_go_mm: float, decel_mm_s2: float) -> float:

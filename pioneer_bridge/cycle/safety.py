@@ -43,14 +43,17 @@ class SafetyInput:
     #: rules as the robot (on a robot the rate is 1, and a low estimate never delays a stop)
     time_rate: float = 1.0
 
+    def robot_s(self, host_s: float) -> float:
+        """A host-clock duration in robot time (`time_rate`, at least 1)."""
+        return host_s * max(1.0, self.time_rate)
+
 
 def check(inp: SafetyInput, cfg: Safety) -> Stop | None:
     """The first reason to stop that applies, or None (the robot may move)."""
     if not inp.link_up:
         return Stop(StopReason.LINK_DOWN)
-    rate = max(1.0, inp.time_rate)
-    if inp.last_sip_s is None or (inp.now_s - inp.last_sip_s) * rate > cfg.sip_stale_s:
-        age = None if inp.last_sip_s is None else (inp.now_s - inp.last_sip_s) * rate
+    age = None if inp.last_sip_s is None else inp.robot_s(inp.now_s - inp.last_sip_s)
+    if age is None or age > cfg.sip_stale_s:
         detail = "no SIP yet" if age is None else f"last SIP {age * 1000:.0f} ms ago"
         return Stop(StopReason.SIP_STALE, detail)
     if inp.estop:
@@ -85,4 +88,4 @@ def stale_sonars(inp: SafetyInput, max_age_s: float) -> list[int]:
     """
     session_age_s = inp.now_s - inp.session_start_s
     return [index for index, age in enumerate(inp.sonar_age_s)
-            if (session_age_s if age is None else age) * max(1.0, inp.time_rate) > max_age_s]
+            if inp.robot_s(session_age_s if age is None else age) > max_age_s]

@@ -7,7 +7,7 @@ import pytest
 
 from pioneer_bridge.config import Limits, Safety, StartPose
 from pioneer_bridge.control.types import Mode, NavInput, NavOutput, Stop, StopReason
-from pioneer_bridge.cycle.loop import ControlLoop, arrival_speed_mm_s
+from pioneer_bridge.cycle.loop import ControlLoop, arrival_speed_mm_s, converging_speeds
 from pioneer_bridge.logs.record import CYCLE_FIELDS, CycleRecord
 from protocol import Command, Sip, SonarReading, StreamDecoder, decode_command, robot_params
 
@@ -323,3 +323,12 @@ def test_a_sonar_is_stale_by_robot_time_against_an_emulator_at_ten_times_speed()
         out = loop.on_sip(Sip(flags=MOTORS_ON, sonar=ring[1:]), t)
         t += 0.01
     assert out.stop is not None and out.stop.reason is StopReason.SONAR_STALE
+
+
+def test_the_envelope_sweeps_from_the_speeds_the_robot_converges_on() -> None:
+    # Limits(): 300 mm/s^2 and 100 deg/s^2. Over 0.15 s the robot gets 45 mm/s and 15 deg/s
+    # closer to the last command, and never past it.
+    limits = Limits()
+    assert converging_speeds(0.0, 5.0, (300, 60), limits, 0.15) == pytest.approx((45.0, 20.0))
+    assert converging_speeds(290.0, 55.0, (300, 60), limits, 0.15) == pytest.approx((300, 60))
+    assert converging_speeds(200.0, -10.0, (0, 0), limits, 0.15) == pytest.approx((155, 0.0))

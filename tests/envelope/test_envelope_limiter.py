@@ -10,7 +10,6 @@ import pytest
 
 from pioneer_bridge.envelope import (
     Body,
-    Envelope,
     EnvelopeConfig,
     Pose,
     SonarMemory,
@@ -220,20 +219,15 @@ def test_the_world_frame_does_not_matter(heading_deg: float) -> None:
     assert there.clearance_mm == pytest.approx(here.clearance_mm, abs=1e-6)
 
 
+
 def test_the_sweep_starts_at_the_speed_the_robot_is_turning_up_to() -> None:
     # Standing, told to turn left at 10 deg/s: the rear right corner (301 mm behind the wheels,
-    # 212.5 mm to the right) swings towards a point behind it, but stays 107 mm away. If the
-    # robot is still speeding up to an earlier 100 deg/s turn, it swings far enough in the
-    # 0.15 s before this command acts to come within the margin: stopped.
-    env = Envelope(robot_params("p2de"))
-    env.memory.observe([], Pose(0.0, 0.0, 0.0), 0.0)
-    env.memory._xy = np.array([[-335.0, -320.0]])
-    env.memory._t, env.memory._odo = np.array([0.0]), np.array([0.0])
-
-    def verdict(in_flight: tuple[float, float] | None) -> Verdict:
-        return env.limit(0.0, 10.0, pose=Pose(0.0, 0.0, 0.0), v_meas_mm_s=0.0,
-                         w_meas_deg_s=0.0, age_s=0.05, latency_s=0.1, in_flight=in_flight)
-
-    assert verdict(None).kind is VerdictKind.NONE and verdict(None).clearance_mm > 100.0
-    turning = verdict((0.0, 100.0))
-    assert turning.kind is VerdictKind.STOPPED and turning.clearance_mm < 100.0
+    # 212.5 mm to the right) swings towards a point behind it, but stays over 100 mm away. If
+    # the robot is still speeding up to an earlier 100 deg/s turn (the in-flight speed the
+    # cycle passes as the measured one), it swings far enough in the 0.15 s before this
+    # command acts to come within the margin: stopped.
+    point = [(-335.0, -320.0)]
+    standing = _limit(0.0, 10.0, point, wm=0.0, latency=0.1)
+    assert standing.kind is VerdictKind.NONE and standing.clearance_mm > MARGIN
+    turning = _limit(0.0, 10.0, point, wm=100.0, latency=0.1)
+    assert turning.kind is VerdictKind.STOPPED and turning.clearance_mm < MARGIN
