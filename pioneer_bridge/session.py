@@ -4,9 +4,8 @@ The reader waits for bytes with a deadline. Every chunk is time-stamped on arriv
 (`pioneer_bridge.transport`), decoded, and each SIP runs one `ControlLoop` cycle whose commands
 are written at once; the latency from arrival to write is measured there. When no SIP comes:
 
-- after ``sip_stale_s`` (300 ms of robot time: `ControlLoop.sip_stale_host_s`, 30 ms of host
-  time against an emulator at ten times real time) the robot is told to stop (VEL 0, RVEL 0),
-  once;
+- after ``sip_stale_s`` (300 ms of robot time, at least 100 ms of host time:
+  `ControlLoop.sip_stale_host_s`) the robot is told to stop (VEL 0, RVEL 0), once;
 - after ``link_lost_s`` the session ends as "link lost".
 
 End of stream and a 0xFF/0xFE reset packet (docs/p2os.md §5.3) end it the same way: every failure is

@@ -75,6 +75,10 @@ ROLLING_DEG_S = 1.0
 #: deceleration) within the path left plus this much: the robot arrives slowly and stops
 #: within half the 200 mm goal circle, instead of coasting its braking distance past G_N.
 ARRIVAL_SLACK_MM = 100.0
+#: The stale-SIP stop never comes sooner than this on the host's clock: against an emulator at
+#: ten times real time, 300 ms of robot time would be 30 ms, less than a loaded host's
+#: scheduling jitter, and the robot would stop and restart on healthy links.
+STALE_SIP_HOST_FLOOR_S = 0.1
 
 
 @dataclass(frozen=True, slots=True)
@@ -320,9 +324,11 @@ class ControlLoop:
 
     @property
     def sip_stale_host_s(self) -> float:
-        """``sip_stale_s`` of robot time in host seconds: how long the reader may wait for a SIP
-        before `on_quiet` stops the robot (shorter against an emulator faster than real time)."""
-        return self.safety_cfg.sip_stale_s / max(1.0, self.clock.rate)
+        """``sip_stale_s`` of robot time in host seconds, but at least `STALE_SIP_HOST_FLOOR_S`
+        (or ``sip_stale_s`` if shorter): how long the reader may wait for a SIP before
+        `on_quiet` stops the robot (shorter against an emulator faster than real time)."""
+        stale = self.safety_cfg.sip_stale_s
+        return max(stale / max(1.0, self.clock.rate), min(stale, STALE_SIP_HOST_FLOOR_S))
 
     def on_quiet(self, now_s: float) -> tuple[Stop, bytes] | None:
         """No SIP lately: the stop and its VEL 0 / RVEL 0 bytes, once per quiet spell, as soon

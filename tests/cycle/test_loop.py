@@ -184,19 +184,31 @@ def test_stale_sip_stop_from_the_timer_once_per_quiet_spell() -> None:
     assert loop.on_quiet(2.1) is not None  # a new quiet spell stops again
 
 
-def test_the_quiet_stop_comes_after_300_ms_of_robot_time_at_ten_times_speed() -> None:
-    # SIPs every 10 ms of host time (pioneer-sim --speed 10): 300 ms of the robot's time
-    # without a SIP is 30 ms of the host's, not 300 ms (the robot would drive 3 s blind).
+def _loop_at(period_s: float) -> tuple[ControlLoop, float]:
+    """A loop that has seen 30 SIPs ``period_s`` apart on the host's clock; the last one's time."""
     loop = _loop(Scripted(Out(300.0, 0.0)), sip_stale_s=0.3)
-    t = 0.0
-    for _ in range(30):
-        loop.on_sip(Sip(flags=MOTORS_ON), t)
-        t += 0.01
-    last = t - 0.01
-    assert loop.sip_stale_host_s == pytest.approx(0.03)
-    assert loop.on_quiet(last + 0.02) is None
-    quiet = loop.on_quiet(last + 0.04)
-    assert quiet is not None and quiet[0] == Stop(StopReason.SIP_STALE, "last SIP 400 ms ago")
+    for k in range(30):
+        loop.on_sip(Sip(flags=MOTORS_ON), k * period_s)
+    return loop, 29 * period_s
+
+
+def test_the_quiet_stop_comes_after_300_ms_of_robot_time_at_twice_real_time() -> None:
+    # SIPs every 50 ms of host time (pioneer-sim --speed 2): 300 ms of the robot's time
+    # without a SIP is 150 ms of the host's, not 300 ms (the robot would drive 600 ms blind).
+    loop, last = _loop_at(0.05)
+    assert loop.sip_stale_host_s == pytest.approx(0.15)
+    assert loop.on_quiet(last + 0.14) is None
+    quiet = loop.on_quiet(last + 0.16)
+    assert quiet is not None and quiet[0] == Stop(StopReason.SIP_STALE, "last SIP 320 ms ago")
+
+
+def test_the_quiet_stop_waits_at_least_100_ms_of_host_time() -> None:
+    # At --speed 10, 300 ms of robot time would be 30 ms: below a loaded host's jitter.
+    loop, last = _loop_at(0.01)
+    assert loop.clock.rate == pytest.approx(10.0)
+    assert loop.sip_stale_host_s == pytest.approx(0.1)
+    assert loop.on_quiet(last + 0.09) is None
+    assert loop.on_quiet(last + 0.11) is not None
 
 
 def test_no_sip_at_all_after_the_session_started() -> None:

@@ -60,8 +60,8 @@ def test_ready_watchdog_only_while_healthy_and_stopping(
                              for e in daemon.events()), 30, "the stale-SIP stop")
         assert notify.messages and notify.messages[0].startswith("READY=1")
         assert notify.count("WATCHDOG=1") >= 2  # healthy cycles before the stall
-        # The stale-SIP stop is 300 ms of robot time, 30 ms of wall clock at the emulator's
-        # 10x: a scheduling hiccup before the stall can raise it too. Count from well past the
+        # The stale-SIP stop is 300 ms of robot time, at least 100 ms of wall clock: a
+        # scheduling hiccup before the stall can raise it too. Count from well past the
         # stall's start (0.3 s of wall time), when the robot is surely silent.
         time.sleep(0.5)
         stalled_count = notify.count("WATCHDOG=1")
