@@ -14,6 +14,12 @@ lossy link some SIPs never arrive. Robot time is therefore counted in SIP period
   the daemon stalled, the SIPs queued meanwhile arrive in one burst, and a window full of
   them must not make robot time race: with fewer than ``warm_up`` intervals left in the
   window, the estimate holds;
+- a stream that has slowed down is believed at once: when the last ``settle`` intervals are
+  all at least 1.5 estimated periods long and agree with one another (within a quarter of
+  their median), the arrivals before them are dropped and the period is estimated afresh.
+  A burst that filled the warm-up (a robot or emulator sending SIPs it owed from before the
+  session) would otherwise keep robot time racing for half a window. Lost SIPs do not look
+  like this: they make intervals of one, two and three periods, not a run of equal long ones;
 - robot time advances by each host interval times the rate that period gives, so a gap of lost
   SIPs counts as the time it lasted, and jitter in arrival times does not add up;
 - until ``warm_up`` spans have been seen the rate is taken as 1 (the first SIPs of a session
@@ -40,9 +46,10 @@ class RobotClock:
     """Robot time from SIP arrival times on the host's clock."""
 
     def __init__(self, period_s: float = SIP_PERIOD_S, window: int = 61,
-                 warm_up: int = 10) -> None:
+                 warm_up: int = 10, settle: int = 12) -> None:
         self.period_s = period_s
         self.warm_up = warm_up
+        self.settle = max(settle, warm_up + 1)  # enough left to estimate from
         self.robot_s = 0.0
         self._arrivals: deque[float] = deque(maxlen=window + 2)
         self._period: float | None = None  # the last estimate (bursts are judged against it)
@@ -67,6 +74,16 @@ class RobotClock:
         period = min(statistics.median(halves), _quantile(apart, 0.35))
         return period if period > 0.0 else self._period
 
+    def _slowed_down(self) -> bool:
+        """The last ``settle`` intervals are equal and well above the estimate (docstring)."""
+        a, n = self._arrivals, self.settle
+        if self._period is None or len(a) < n + 2:
+            return False
+        recent = [a[i] - a[i - 1] for i in range(len(a) - n, len(a))]
+        typical = statistics.median(recent)
+        return (min(recent) >= 1.5 * self._period
+                and all(abs(d - typical) <= 0.25 * typical for d in recent))
+
     @property
     def rate(self) -> float:
         """Robot seconds per host second (1 against a real robot; K against ``--speed K``);
@@ -81,6 +98,10 @@ class RobotClock:
         self._arrivals.append(host_s)
         if last is not None and host_s > last:
             self.robot_s += (host_s - last) * rate
+        if self._slowed_down():
+            for _ in range(len(self._arrivals) - (self.settle + 1)):
+                self._arrivals.popleft()
+            self._period = None  # judge the new intervals by themselves
         self._period = self._estimate()
         return self.robot_s
 

@@ -45,6 +45,23 @@ def test_a_burst_at_the_start_of_a_session_does_not_make_time_jump() -> None:
     assert 9.0 <= clock.robot_s <= 10.0  # behind by at most the warm-up (rate 1 meanwhile)
 
 
+def test_a_burst_that_fills_the_warm_up_is_forgotten_once_the_stream_slows() -> None:
+    # 30 SIPs owed from before the session arrive 1.5 ms apart, then the stream runs at 10x:
+    # the first estimate says 67x; robot time must not keep racing for half a window.
+    clock, t = RobotClock(), 0.0
+    for _ in range(30):
+        clock.on_sip(t)
+        t += 0.0015
+    assert clock.rate > 50.0  # nothing yet tells the burst from a fast robot
+    before = clock.robot_s
+    for _ in range(50):
+        t += 0.01
+        clock.on_sip(t)
+    assert clock.rate == pytest.approx(10.0)
+    # 50 SIPs are 5 s of robot time; the 12 it takes to see the slower stream count too fast
+    assert 5.0 <= clock.robot_s - before <= 5.0 + 12 * 0.01 * 67
+
+
 @pytest.mark.parametrize("loss", [0.05, 0.33, 0.45])  # 0.45: the stress suite's noisy link
 def test_lost_sips_count_as_the_time_they_took(loss: float) -> None:
     rng = np.random.default_rng(3)

@@ -203,6 +203,7 @@ class FakeRobot:
                             else SyncReply(synced)))
                     elif synced == 2 and cmd.command == Command.OPEN:
                         opened = True
+                        next_sip = time.monotonic()  # a robot owes no SIPs from before OPEN
                 if opened and time.monotonic() >= next_sip:
                     next_sip += 0.01
                     sent += 1
