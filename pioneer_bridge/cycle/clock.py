@@ -27,10 +27,17 @@ lossy link some SIPs never arrive. Robot time is therefore counted in SIP period
 
 `rate` (robot seconds per host second) turns a host-clock latency into robot time: the safety
 envelope's horizons and the end-of-run rules run on robot time.
+
+`sip_wait_s` is how long a command may stay in force before the next SIP lets the cycle change
+it: each interval in the window counts as the number of periods it lasted (rounded, at least
+one), those periods less the SIPs that arrived are the lost ones, and with that share ``p`` of
+SIPs lost, independently, the next SIP has arrived after ``k`` periods in all but ``p**k`` of
+cases; ``k`` is the smallest with ``p**k <= risk``.
 """
 
 from __future__ import annotations
 
+import math
 import statistics
 from collections import deque
 
@@ -83,6 +90,26 @@ class RobotClock:
         typical = statistics.median(recent)
         return (min(recent) >= 1.5 * self._period
                 and all(abs(d - typical) <= 0.25 * typical for d in recent))
+
+    @property
+    def missed_fraction(self) -> float:
+        """The share of SIPs lost over the window (module docstring); 0 before the warm-up."""
+        period, a = self._period, self._arrivals
+        if period is None or len(a) < 2:
+            return 0.0
+        periods = [max(1, round((a[i] - a[i - 1]) / period)) for i in range(1, len(a))]
+        total = sum(periods)
+        return (total - len(periods)) / total
+
+    def sip_wait_s(self, risk: float = 0.05) -> float:
+        """Robot seconds until the next SIP arrives, exceeded in at most ``risk`` of cases at
+        the window's loss (module docstring): one period on a clean link."""
+        p = self.missed_fraction
+        if p <= risk:
+            return self.period_s
+        if p >= 1.0:
+            return math.inf
+        return math.ceil(math.log(risk) / math.log(p) - 1e-9) * self.period_s
 
     @property
     def rate(self) -> float:

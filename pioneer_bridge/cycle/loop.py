@@ -442,7 +442,8 @@ class ControlLoop:
 
     def _limit(self, v: float, w: float, v_meas: float, w_meas: float) -> Verdict:
         """The envelope's last word on (v, w): the body swept over the data's age, the latency
-        until the command acts and the braking after it, all in robot time."""
+        until the command acts, the time it stays in force and the braking after it, all in
+        robot time."""
         assert self.envelope is not None
         latency_s = self.host_latency_s * self.clock.rate + LINK_DELAY_S
         age_s = self.clock.period_s / 2.0
@@ -450,9 +451,11 @@ class ControlLoop:
         if self._last_sent is not None:
             in_flight = converging_speeds(v_meas, w_meas, self._last_sent, self.limits,
                                           age_s + latency_s)
+        # Until the next SIP that arrives, but the stale-SIP stop ends it in any case.
+        hold_s = min(self.clock.sip_wait_s(), self.safety_cfg.sip_stale_s)
         return self.envelope.limit(v, w, pose=self.pose, v_meas_mm_s=v_meas,
                                    w_meas_deg_s=w_meas, age_s=age_s, latency_s=latency_s,
-                                   in_flight=in_flight)
+                                   in_flight=in_flight, hold_s=hold_s)
 
     def _teleop_output(self, now_s: float) -> NavOutput:
         drive = self._drive

@@ -62,7 +62,8 @@ class Envelope:
 
     def limit(self, v_mm_s: float, w_deg_s: float, *, pose: PoseLike, v_meas_mm_s: float,
               w_meas_deg_s: float, age_s: float, latency_s: float,
-              in_flight: tuple[float, float] | None = None) -> Verdict:
+              in_flight: tuple[float, float] | None = None,
+              hold_s: float | None = None) -> Verdict:
         """The limited command for the robot at ``pose`` (world, ``age_s`` old), moving at the
         measured speeds, commands taking ``latency_s`` to reach it (`limit_command`), or a
         back-off when a forward command has been kept stopped (`BackOff`).
@@ -71,14 +72,17 @@ class Envelope:
         measured speeds moved toward the last command sent, at the robot's accelerations, over
         the data's age and the latency. The sweep's first phase runs at it instead of the
         measured speeds, which lag behind a robot still speeding up into a turn (None: the
-        measured speeds). The back-off still judges standing from the measured speed."""
+        measured speeds). The back-off still judges standing from the measured speed.
+
+        ``hold_s``: how long the command stays in force (`limit_command`; None: one period)."""
         flight_v, flight_w = in_flight if in_flight is not None else (v_meas_mm_s, w_meas_deg_s)
 
         def limit(v: float, w: float) -> Verdict:
             return limit_command(v, w, pose=pose, v_meas_mm_s=flight_v,
                                  w_meas_deg_s=flight_w, points=self.memory.points,
                                  body=self.body, config=self.config, age_s=age_s,
-                                 latency_s=latency_s, latest=self.memory.latest)
+                                 latency_s=latency_s, latest=self.memory.latest,
+                                 hold_s=hold_s)
 
         verdict = limit(v_mm_s, w_deg_s)
         if not self.config.enabled:

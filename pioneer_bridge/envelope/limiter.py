@@ -83,21 +83,26 @@ class _Checked:
 def limit_command(v_mm_s: float, w_deg_s: float, *, pose: PoseLike, v_meas_mm_s: float,
                   w_meas_deg_s: float, points: npt.ArrayLike, body: Body,
                   config: EnvelopeConfig, age_s: float, latency_s: float,
-                  latest: Sequence[LatestReading | None] = ()) -> Verdict:
+                  latest: Sequence[LatestReading | None] = (),
+                  hold_s: float | None = None) -> Verdict:
     """Limit the command (``v_mm_s``, ``w_deg_s``; + = forward, left) for the robot at ``pose``
     (world, as old as ``age_s``) moving at the measured speeds, among world obstacle ``points``
     (N, 2), with commands taking ``latency_s`` to reach the robot. ``latest`` (the memory's
-    newest reading per sonar) feeds the freshness limit; empty: no freshness limit."""
+    newest reading per sonar) feeds the freshness limit; empty: no freshness limit.
+    ``hold_s`` is how long the command stays in force before braking (None: the configured
+    ``hold_s``, one SIP period); over a lossy link, until the next SIP that arrives."""
     bad = _bad_input(v_mm_s=v_mm_s, w_deg_s=w_deg_s, x_mm=pose.x_mm, y_mm=pose.y_mm,
                      th_rad=pose.th_rad, v_meas_mm_s=v_meas_mm_s, w_meas_deg_s=w_meas_deg_s,
-                     age_s=age_s, latency_s=latency_s)
+                     age_s=age_s, latency_s=latency_s,
+                     hold_s=config.hold_s if hold_s is None else hold_s)
     if bad:
         return Verdict(0.0, 0.0, VerdictKind.STOPPED, f"bad input: {bad}", math.nan, 0)
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     pts = pts[np.isfinite(pts).all(axis=1)]
     if not config.enabled:
         return Verdict(v_mm_s, w_deg_s, VerdictKind.NONE, "envelope off", math.nan, 0)
-    motion = Motion(v_meas_mm_s, math.radians(w_meas_deg_s), age_s + latency_s, config.hold_s,
+    hold = config.hold_s if hold_s is None else max(hold_s, config.hold_s)
+    motion = Motion(v_meas_mm_s, math.radians(w_meas_deg_s), age_s + latency_s, hold,
                     config.decel_mm_s2, math.radians(config.rot_decel_deg_s2))
     notes: list[str] = []
     v = _freshness_cap(v_mm_s, pose, body, config, motion, latest, notes)
@@ -151,7 +156,7 @@ def _bad_input(**values: float) -> str:
     for name, value in values.items():
         if not math.isfinite(value):
             return f"{name} = {value!r}"
-    for name in ("age_s", "latency_s"):
+    for name in ("age_s", "latency_s", "hold_s"):
         if values[name] < 0.0:
             return f"{name} = {values[name]!r} < 0"
     return ""

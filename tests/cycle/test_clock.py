@@ -100,3 +100,33 @@ def test_a_burst_of_queued_sips_after_a_stall_does_not_make_robot_time_race() ->
         t += 0.01
     # The stall counts as the 10 s of robot time it lasted, the burst as nothing more.
     assert clock.robot_s - before == pytest.approx(10.0 + 100 * 0.1, rel=0.05)
+
+
+def test_a_clean_link_holds_a_command_for_one_period() -> None:
+    clock = RobotClock()
+    _feed(clock, [k * 0.01 for k in range(80)])
+    assert clock.missed_fraction == 0.0
+    assert clock.sip_wait_s() == pytest.approx(0.1)
+
+
+@pytest.mark.parametrize(("every", "periods"), [(10, 2), (4, 3), (3, 3)])
+def test_over_a_lossy_link_a_command_holds_until_the_next_sip_that_arrives(
+    every: int, periods: int
+) -> None:
+    # Every SIP whose index is a multiple of ``every`` is lost: a share of 1 / every, and
+    # (1 / every) ** periods is the first power at or under 5 %.
+    clock = RobotClock()
+    arrived = [k for k in range(300) if k < 12 or k % every]
+    _feed(clock, [k * 0.1 for k in arrived])
+    assert clock.missed_fraction == pytest.approx(1 / every, abs=0.02)
+    assert clock.sip_wait_s() == pytest.approx(periods * 0.1)
+
+
+def test_at_the_stress_suites_loss_a_command_holds_four_periods() -> None:
+    rng = np.random.default_rng(5)
+    clock = RobotClock()
+    arrived = [k for k in range(600) if k < 12 or rng.random() > 0.45]
+    _feed(clock, [k * 0.1 + rng.uniform(0.0, 0.02) for k in arrived])
+    assert clock.missed_fraction == pytest.approx(0.45, abs=0.05)
+    # 0.45 ** 3 = 9 % > 5 % >= 0.45 ** 4; at most 5 periods for a share up to 0.5
+    assert 0.4 <= clock.sip_wait_s() <= 0.5

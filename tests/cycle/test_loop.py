@@ -3,11 +3,13 @@
 import math
 from typing import Any
 
+import numpy as np
 import pytest
 
 from pioneer_bridge.config import Limits, Safety, StartPose
 from pioneer_bridge.control.types import Mode, NavInput, NavOutput, Stop, StopReason
 from pioneer_bridge.cycle.loop import ControlLoop, arrival_speed_mm_s, converging_speeds
+from pioneer_bridge.envelope import Envelope
 from pioneer_bridge.logs.record import CYCLE_FIELDS, CycleRecord
 from protocol import Command, Sip, SonarReading, StreamDecoder, decode_command, robot_params
 
@@ -344,3 +346,29 @@ def test_the_envelope_sweeps_from_the_speeds_the_robot_converges_on() -> None:
     assert converging_speeds(0.0, 5.0, (300, 60), limits, 0.15) == pytest.approx((45.0, 20.0))
     assert converging_speeds(290.0, 55.0, (300, 60), limits, 0.15) == pytest.approx((300, 60))
     assert converging_speeds(200.0, -10.0, (0, 0), limits, 0.15) == pytest.approx((155, 0.0))
+
+
+def test_over_a_lossy_link_the_envelope_checks_each_command_until_the_next_sip() -> None:
+    holds: list[float | None] = []
+
+    class Spy(Envelope):
+        def limit(self, *args: Any, **kwargs: Any) -> Any:
+            holds.append(kwargs.get("hold_s"))
+            return super().limit(*args, **kwargs)
+
+    def run(lost: set[int]) -> float | None:
+        loop = ControlLoop(P2DE, start=ORIGIN, limits=Limits(), safety_cfg=Safety(),
+                           navigator=Scripted(Out(300.0, 0.0)), trajectory_len=11,
+                           envelope=Spy(P2DE))
+        ring = tuple(SonarReading(i, 4000) for i in range(8))
+        for k in range(200):
+            if k not in lost:
+                loop.on_sip(Sip(flags=MOTORS_ON, sonar=ring), k * 0.1)
+        return holds[-1]
+
+    assert run(set()) == pytest.approx(0.1)  # a clean link: one SIP period
+    # One SIP in three lost: 1/3 ** 3 <= 5 %, so three periods; and the stale-SIP stop
+    # (300 ms) bounds it whatever the loss.
+    assert run({k for k in range(20, 200) if k % 3 == 0}) == pytest.approx(0.3)
+    rng = np.random.default_rng(2)
+    assert run({k for k in range(20, 200) if rng.random() < 0.45}) == pytest.approx(0.3)

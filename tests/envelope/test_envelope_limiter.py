@@ -4,6 +4,7 @@ emulator's own drive (tests/envelope/brute.py)."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -231,3 +232,20 @@ def test_the_sweep_starts_at_the_speed_the_robot_is_turning_up_to() -> None:
     assert standing.kind is VerdictKind.NONE and standing.clearance_mm > MARGIN
     turning = _limit(0.0, 10.0, point, wm=100.0, latency=0.1)
     assert turning.kind is VerdictKind.STOPPED and turning.clearance_mm < MARGIN
+
+
+def test_a_command_that_stays_in_force_longer_is_checked_for_as_long() -> None:
+    # Four SIPs lost in a row: the command holds 0.4 s, not one period, before the next one.
+    one_period = _limit(400.0, 0.0, WALL_AHEAD, vm=200.0)
+    held = limit_command(400.0, 0.0, pose=HERE, v_meas_mm_s=200.0, w_meas_deg_s=0.0,
+                         points=np.array(WALL_AHEAD), body=BODY, config=CFG, age_s=0.05,
+                         latency_s=0.03, hold_s=0.4)
+    s_held = replace(_scenario(vm=200.0), hold_s=0.4)
+    assert sweep_clearance(s_held, one_period.v_mm_s, 0.0, WALL_AHEAD) < MARGIN - 1.0
+    assert held.kind is VerdictKind.SLOWED and 0.0 < held.v_mm_s < one_period.v_mm_s
+    assert sweep_clearance(s_held, held.v_mm_s, 0.0, WALL_AHEAD) >= MARGIN - 1.0
+    # A hold shorter than the configured one (one period) is not believed.
+    short = limit_command(400.0, 0.0, pose=HERE, v_meas_mm_s=200.0, w_meas_deg_s=0.0,
+                          points=np.array(WALL_AHEAD), body=BODY, config=CFG, age_s=0.05,
+                          latency_s=0.03, hold_s=0.0)
+    assert short.v_mm_s == pytest.approx(one_period.v_mm_s)

@@ -154,9 +154,14 @@ def test_hung_control_step_stops_watchdog_pings(
 # ------------------------------------------------------------------ a fake robot
 
 
+SIP_EVERY_S = 0.025
+
+
 class FakeRobot:
-    """A minimal P2OS robot on a TCP port: answers SYNC0/1/2, streams SIPs after OPEN (each
-    with one front sonar reading, the ring in turn, clear to 4 m, so that no sonar goes stale),
+    """A minimal P2OS robot on a TCP port: answers SYNC0/1/2, streams SIPs after OPEN every
+    25 ms (4x real time: a loaded host's jitter is a smaller share of the period than at 10x,
+    so robot time, which ends a run that makes no progress after 20 s, does not race), each
+    with one front sonar reading, the ring in turn, clear to 4 m, so that no sonar goes stale,
     and injects ``bad_frame`` after ``bad_after`` SIPs. Records the commands it receives."""
 
     def __init__(self, bad_frame: bytes, bad_after: int = 20, sips: int = 80) -> None:
@@ -178,13 +183,15 @@ class FakeRobot:
         except OSError:
             return
         with conn:
-            conn.settimeout(0.01)
             dec = StreamDecoder()
             opened = False
             synced = -1  # the last SYNC step answered; after SYNC2, command 1 is OPEN
             sent = 0
             next_sip = time.monotonic()
             while sent < self.sips:
+                # wake for the next SIP on time (before OPEN: for the next command)
+                wait = next_sip - time.monotonic() if opened else 0.01
+                conn.settimeout(min(0.01, max(0.0005, wait)))
                 try:
                     data = conn.recv(4096)
                     if not data:
@@ -205,7 +212,7 @@ class FakeRobot:
                         opened = True
                         next_sip = time.monotonic()  # a robot owes no SIPs from before OPEN
                 if opened and time.monotonic() >= next_sip:
-                    next_sip += 0.01
+                    next_sip += SIP_EVERY_S
                     sent += 1
                     ping = SonarReading(sent % 8, 4000)
                     frame = encode_packet(Sip(type=0x32, battery_dv=130, flags=0x01,

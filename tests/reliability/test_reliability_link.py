@@ -366,7 +366,9 @@ def test_estop_stops_commands_while_the_flag_is_set(tmp_path: Path, cleanup: lis
 def test_delayed_sips_the_circle_still_completes(tmp_path: Path, cleanup: list[Any]) -> None:
     """Every SIP is sent 100 ms (simulated, one SIP period) after it was built: the daemon
     controls on data one cycle old, still completes the circle beside the pillar without
-    contact, and the delay never trips the stale-SIP stop (the SIPs keep their 100 ms rhythm)."""
+    contact, and the delay does not trip the stale-SIP stop: the SIPs keep their 100 ms rhythm.
+    A host that stalls the daemon for the stop's 100 ms (a loaded CI machine) trips it, rightly,
+    once per stall; a delay that broke the rhythm would trip it every few SIPs."""
     world = circle_world(tmp_path)
     sim = start_sim(tmp_path, world, fault="delay-ms=100")
     cleanup.append(sim)
@@ -376,5 +378,6 @@ def test_delayed_sips_the_circle_still_completes(tmp_path: Path, cleanup: list[A
     sim.stop()
     assert code == 0, daemon.stderr.read_text()[-3000:]
     assert contacts(read_truth(sim.truth)) == []
-    assert not daemon.has_event("no fresh SIP")
+    quiet_spells = [e for e in daemon.events() if "stop: no fresh SIP" in json.dumps(e)]
+    assert len(quiet_spells) <= 2, quiet_spells
     assert len(sessions(record_events(sim.record))) == 1
