@@ -84,6 +84,17 @@ def configure_logging(stream: TextIO | None = None) -> None:
     )
 
 
+async def _cancel(task: asyncio.Task[Any]) -> None:
+    """Cancel ``task`` and wait for it, cancelling again every 100 ms while it runs: a library
+    call that swallows one cancellation (Python 3.11's wait_for, when its awaitable completes
+    in the same step) must not keep a stopping daemon alive."""
+    while not task.done():
+        task.cancel()
+        await asyncio.wait({task}, timeout=0.1)
+    with contextlib.suppress(asyncio.CancelledError):
+        task.result()
+
+
 class Daemon:
     """One run of the daemon against one robot link."""
 
@@ -154,9 +165,7 @@ class Daemon:
             else:
                 log.info("shutdown requested")
                 self.exit_reason = "signal"
-                main.cancel()
-                with contextlib.suppress(asyncio.CancelledError):
-                    await main
+                await _cancel(main)
                 code = 0
         finally:
             self.link_state = "stopping"
@@ -522,9 +531,8 @@ class Daemon:
 
     async def _plan_goto(self, start: tuple[float, float], goal: tuple[float, float]) -> None:
         try:
-            plan = await asyncio.wait_for(
-                asyncio.to_thread(plan_goto, self.plan, start, goal, self._model),
-                GOTO_PLAN_TIMEOUT_S)
+            async with asyncio.timeout(GOTO_PLAN_TIMEOUT_S):  # not wait_for: see `_cancel`
+                plan = await asyncio.to_thread(plan_goto, self.plan, start, goal, self._model)
         except TimeoutError:
             self.plan_state = (f"goto ({goal[0]:.0f}, {goal[1]:.0f}) refused: planning took "
                                f"longer than {GOTO_PLAN_TIMEOUT_S:g} s")

@@ -140,7 +140,10 @@ async def open_tcp(url: TcpUrl, timeout_s: float = 5.0) -> Transport:
         pair[0].close()
 
     try:
-        transport, protocol = await asyncio.wait_for(_shielded_open(opener, closer), timeout_s)
+        # asyncio.timeout, not wait_for: on Python 3.11 wait_for returns the result when the
+        # connection completes as the caller is cancelled, and the cancellation is lost.
+        async with asyncio.timeout(timeout_s):
+            transport, protocol = await _shielded_open(opener, closer)
     except TimeoutError:
         raise ConnectionError(f"{url}: connect timed out after {timeout_s} s") from None
     except OSError as exc:

@@ -71,3 +71,38 @@ def test_nothing_listening_is_a_connection_error() -> None:
             await connect(TcpUrl("127.0.0.1", port), Limits())
 
     asyncio.run(scenario())
+
+
+def test_a_cancellation_as_the_tcp_connection_completes_is_not_lost() -> None:
+    """Cancelled at every step of the event loop through the open, the open raises
+    CancelledError whenever the cancellation came before it returned (Python 3.11's wait_for
+    returned the transport instead when the connection completed in the same step: a daemon
+    told to stop during start-up then ran on)."""
+    from pioneer_bridge.transport import open_tcp
+
+    async def scenario() -> tuple[int, int]:
+        server = await asyncio.start_server(lambda r, w: None, "127.0.0.1", 0)
+        url = TcpUrl("127.0.0.1", server.sockets[0].getsockname()[1])
+        lost = cancelled = 0
+        for steps in range(12):
+            for _ in range(10):
+                task = asyncio.create_task(open_tcp(url))
+                for _ in range(steps):
+                    await asyncio.sleep(0)
+                if task.done():
+                    await (await task).close()
+                    continue
+                task.cancel()
+                try:
+                    transport = await task
+                except asyncio.CancelledError:
+                    cancelled += 1
+                else:
+                    lost += 1
+                    await transport.close()
+        server.close()
+        return lost, cancelled
+
+    lost, cancelled = asyncio.run(scenario())
+    assert cancelled > 0
+    assert lost == 0

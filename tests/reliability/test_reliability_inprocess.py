@@ -272,3 +272,44 @@ def test_checksum_valid_malformed_packet_does_not_kill_the_daemon(
     after = robot.commands[robot.commands_at_bad:]
     assert sum(1 for c, _a in after if c == Command.VEL) > 20
     assert malformed_seen == 1
+
+
+def test_a_shutdown_stops_the_daemon_even_if_one_cancellation_is_swallowed(
+    tmp_path: Path
+) -> None:
+    """A stop requested while the link is being opened: if a library call swallows the
+    cancellation (Python 3.11's wait_for did, in a suite run under load: the daemon connected,
+    drove its whole path and was killed by the test's SIGKILL), the daemon cancels again."""
+    world = circle_world(tmp_path, pillar=False)
+    cfg = apply_overrides(load_config(daemon_config(tmp_path), explicit=True),
+                          connect="tcp://127.0.0.1:9", world=world, log_dir=tmp_path / "logs")
+    daemon = Daemon(cfg, build_plan(cfg))
+    swallowed = 0
+
+    async def stubborn_link_loop() -> int:
+        nonlocal swallowed
+        while True:
+            try:
+                await asyncio.sleep(3600.0)
+            except asyncio.CancelledError:
+                swallowed += 1
+                if swallowed > 1:
+                    raise
+
+    daemon._link_loop = stubborn_link_loop  # type: ignore[method-assign]
+
+    async def scenario() -> int | None:
+        task = asyncio.create_task(daemon.run())
+        await asyncio.sleep(0.1)
+        daemon.request_shutdown()
+        done, _ = await asyncio.wait({task}, timeout=5.0)  # a bound for a hang, not a timing
+        if task not in done:
+            task.cancel()
+            await asyncio.gather(task, return_exceptions=True)
+            return None
+        return task.result()
+
+    assert asyncio.run(scenario()) == 0, "the daemon did not stop"
+
+    assert swallowed == 2
+    assert daemon.exit_reason == "signal"
