@@ -12,6 +12,7 @@ import argparse
 import dataclasses
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 
 from pioneer_bridge.bench.controllers import parse_controllers
@@ -161,14 +162,18 @@ def report(results: list[JobResult], out_dir: Path, wall_s: float, args: argpars
         if name == "pure-pursuit":
             continue  # the baseline stops at obstacles by design; its misses are expected
         misses = []
+        by_goal: Counter[str] = Counter()
         for r in results:
             if r.row["controller"] != name or r.error:
                 continue
             why = shortfalls(r.row, r.metrics.rejoined if r.metrics else True)
+            by_goal.update(why)
             if why:
-                misses.append(f"  {r.row['scenario']}: {', '.join(why)} [{r.end_reason}]")
+                misses.append(f"  {r.row['scenario']}: {', '.join(why.values())} "
+                              f"[{r.end_reason}]")
         if misses:
-            print(f"\n{name}: {len(misses)} run(s) miss the goals:")
+            tally = ", ".join(f"{goal} {n}" for goal, n in by_goal.items())
+            print(f"\n{name}: {len(misses)} run(s) miss the goals ({tally}):")
             print("\n".join(misses[:40]))
             if len(misses) > 40:
                 print(f"  ... and {len(misses) - 40} more (see results.json)")

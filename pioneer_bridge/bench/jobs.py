@@ -25,6 +25,7 @@ from pioneer_bridge.bench.controllers import (
 )
 from pioneer_bridge.bench.linkmodel import LinkModel
 from pioneer_bridge.bench.metrics import RESULT_KEYS, BodySpec, ScenarioMetrics, compute_metrics
+from pioneer_bridge.bench.report import shortfalls
 from pioneer_bridge.bench.runner import (
     Episode,
     RunOptions,
@@ -216,15 +217,8 @@ def run_jobs_batched(jobs: Sequence[Job]) -> list[JobResult]:
 
 
 def meets_goals(m: ScenarioMetrics) -> bool:
-    """The goals for one run: no contact, all avoided, completed, RMS <= 25, rejoin <= 1.5 m."""
-    return (
-        m.completed
-        and m.contacts == 0
-        and (m.avoidance_rate is None or m.avoidance_rate >= 1.0)
-        and (m.rms_mm is None or m.rms_mm <= 25.0)
-        and m.rejoined
-        and (m.rejoin_mm is None or m.rejoin_mm <= 1500.0)
-    )
+    """The run meets every goal of `pioneer_bridge.bench.report.shortfalls`."""
+    return not shortfalls(m.result_row("", ""), m.rejoined)
 
 
 def _cycle_log_time_ns(t_s: float) -> int:

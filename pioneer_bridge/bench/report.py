@@ -27,6 +27,7 @@ from pioneer_bridge.bench.metrics import BODY_LENGTH_MM, RESULT_KEYS
 
 GOAL_RMS_MM = 25.0
 GOAL_REJOIN_MM = 1500.0
+GOAL_CLEARANCE_MM = 100.0
 
 
 def _finite_or_none(value: Any) -> Any:
@@ -204,24 +205,28 @@ def format_table(summaries: Sequence[ControllerSummary], markdown: bool = False)
     return "\n".join([*lines, TABLE_NOTE])
 
 
-def shortfalls(row: dict[str, Any], rejoined: bool = True) -> list[str]:
-    """How one run misses the issue's goals (empty when it meets them all)."""
-    out = []
+def shortfalls(row: dict[str, Any], rejoined: bool = True) -> dict[str, str]:
+    """How one run misses the goals, goal by goal (empty when it meets them all): completion,
+    contacts, avoidance, RMS <= 25 mm, rejoining within 1.5 m, clearance >= 100 mm."""
+    out: dict[str, str] = {}
     if not row["completed"]:
-        out.append("not completed")
+        out["completion"] = "not completed"
     if row.get("contacts"):
-        out.append(f"{row['contacts']} contact(s)")
+        out["contacts"] = f"{row['contacts']} contact(s)"
     rate = row.get("avoidance_rate")
     if rate is not None and rate < 1.0:
-        out.append(f"avoided {row['avoided']}/{row['encountered']}")
+        out["avoidance"] = f"avoided {row['avoided']}/{row['encountered']}"
     rms = row.get("rms_mm")
     if rms is not None and rms > GOAL_RMS_MM:
-        out.append(f"RMS {rms:.1f} mm > {GOAL_RMS_MM:g}")
+        out["RMS"] = f"RMS {rms:.1f} mm > {GOAL_RMS_MM:g}"
     rejoin = row.get("rejoin_mm")
     if not rejoined:
-        out.append("never rejoined after an avoidance")
+        out["rejoin"] = "never rejoined after an avoidance"
     elif rejoin is not None and rejoin > GOAL_REJOIN_MM:
-        out.append(f"rejoin {rejoin:.0f} mm > {GOAL_REJOIN_MM:g}")
+        out["rejoin"] = f"rejoin {rejoin:.0f} mm > {GOAL_REJOIN_MM:g}"
+    clearance = row.get("min_clearance_mm")
+    if clearance is not None and clearance < GOAL_CLEARANCE_MM:
+        out["clearance"] = f"clearance {clearance:.0f} mm < {GOAL_CLEARANCE_MM:g}"
     return out
 
 

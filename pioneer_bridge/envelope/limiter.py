@@ -91,17 +91,17 @@ def limit_command(v_mm_s: float, w_deg_s: float, *, pose: PoseLike, v_meas_mm_s:
     newest reading per sonar) feeds the freshness limit; empty: no freshness limit.
     ``hold_s`` is how long the command stays in force before braking (None: the configured
     ``hold_s``, one SIP period); over a lossy link, until the next SIP that arrives."""
+    asked_hold = config.hold_s if hold_s is None else hold_s
     bad = _bad_input(v_mm_s=v_mm_s, w_deg_s=w_deg_s, x_mm=pose.x_mm, y_mm=pose.y_mm,
                      th_rad=pose.th_rad, v_meas_mm_s=v_meas_mm_s, w_meas_deg_s=w_meas_deg_s,
-                     age_s=age_s, latency_s=latency_s,
-                     hold_s=config.hold_s if hold_s is None else hold_s)
+                     age_s=age_s, latency_s=latency_s, hold_s=asked_hold)
     if bad:
         return Verdict(0.0, 0.0, VerdictKind.STOPPED, f"bad input: {bad}", math.nan, 0)
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     pts = pts[np.isfinite(pts).all(axis=1)]
     if not config.enabled:
         return Verdict(v_mm_s, w_deg_s, VerdictKind.NONE, "envelope off", math.nan, 0)
-    hold = config.hold_s if hold_s is None else max(hold_s, config.hold_s)
+    hold = max(asked_hold, config.hold_s)  # never under one SIP period
     motion = Motion(v_meas_mm_s, math.radians(w_meas_deg_s), age_s + latency_s, hold,
                     config.decel_mm_s2, math.radians(config.rot_decel_deg_s2))
     notes: list[str] = []

@@ -122,11 +122,12 @@ def test_over_a_lossy_link_a_command_holds_until_the_next_sip_that_arrives(
     assert clock.sip_wait_s() == pytest.approx(periods * 0.1)
 
 
-def test_at_the_stress_suites_loss_a_command_holds_four_periods() -> None:
+def test_at_the_stress_suites_loss_a_command_holds_five_periods() -> None:
     rng = np.random.default_rng(5)
     clock = RobotClock()
     arrived = [k for k in range(600) if k < 12 or rng.random() > 0.45]
     _feed(clock, [k * 0.1 + rng.uniform(0.0, 0.02) for k in arrived])
-    assert clock.missed_fraction == pytest.approx(0.45, abs=0.05)
-    # 0.45 ** 3 = 9 % > 5 % >= 0.45 ** 4; at most 5 periods for a share up to 0.5
-    assert 0.4 <= clock.sip_wait_s() <= 0.5
+    # The last window lost 0.48 of its SIPs (45 % on average): 0.48 ** 4 = 5.3 % > 5 %, and
+    # 0.48 ** 5 = 2.5 %, so five periods.
+    assert clock.missed_fraction == pytest.approx(0.479, abs=0.002)
+    assert clock.sip_wait_s() == pytest.approx(0.5)

@@ -259,11 +259,13 @@ def test_silence_stops_the_robot_within_300_ms_and_says_why(
     after = [e for e in stalled if e.wall_s >= last_sip.wall_s and e.kind == "cmd"]
     vel0 = next(e for e in after if e.command == Command.VEL and e.arg == 0)
     rvel0 = next(e for e in after if e.command == Command.RVEL and e.arg == 0)
-    # Commands before the stop answer SIPs the daemon received before the silence (one pair
-    # per SIP; at 10x a loaded daemon can be a few SIPs behind); from the stop on, nothing moves.
-    pairs_before = sum(1 for e in after if e.wall_s < vel0.wall_s and e.command == Command.VEL)
+    # Commands before the stop answer SIPs the daemon received before the silence (at most one
+    # VEL per SIP's cycle; at 10x a loaded daemon can be a few SIPs behind, so some of them come
+    # after the last SIP was sent); from the stop on, nothing moves.
+    vels_before_stop = sum(1 for e in stalled if e.kind == "cmd" and e.command == Command.VEL
+                           and e.wall_s < vel0.wall_s)
     sips_sent = sum(1 for e in stalled if is_sip(e))
-    assert pairs_before <= sips_sent
+    assert vels_before_stop <= sips_sent
     assert not any(is_motion(e) for e in after if e.wall_s >= vel0.wall_s), \
         "motion commanded on stale data"
     gap_s = max(vel0.wall_s, rvel0.wall_s) - last_sip.wall_s
