@@ -167,7 +167,7 @@ def report(results: list[JobResult], out_dir: Path, wall_s: float, args: argpars
             if r.row["controller"] != name or r.error:
                 continue
             why = shortfalls(r.row, r.metrics.rejoined if r.metrics else True)
-            by_goal.update(why)
+            by_goal.update(why.keys())
             if why:
                 misses.append(f"  {r.row['scenario']}: {', '.join(why.values())} "
                               f"[{r.end_reason}]")

@@ -146,3 +146,26 @@ def test_hil_mode_runs_the_daemon_against_the_emulator(tmp_path: Path) -> None:
     assert isinstance(rows[0]["completed"], bool) and rows[0]["contacts"] == 0
     assert (out / "short-line-default.mcap").stat().st_size > 0
     assert (out / "short-line-default.truth.mcap").stat().st_size > 0
+
+
+def test_the_runs_that_miss_a_goal_are_listed_and_counted_by_goal(
+    worlds: list[Path], tmp_path: Path, capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Whichever figures the two runs give (shortfalls has its own tests), say both passed an
+    # obstacle too close and one of them also tracked badly: the listing and its tally.
+    from pioneer_bridge.bench import cli
+
+    def fake_shortfalls(row: dict[str, object], rejoined: bool = True) -> dict[str, str]:
+        missed = {"clearance": "clearance 83 mm < 100"}
+        if row["scenario"] == "arc":
+            missed["RMS"] = "RMS 31.5 mm > 25"
+        return missed
+
+    monkeypatch.setattr(cli, "shortfalls", fake_shortfalls)
+    code = main(["bench", "--world", *map(str, worlds), "--controllers", "default",
+                 "--out", str(tmp_path / "out"), "--jobs", "1", "--plots", "none"])
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "default: 2 run(s) miss the goals (clearance 2, RMS 1):" in out
+    assert "  arc: clearance 83 mm < 100, RMS 31.5 mm > 25 [" in out
