@@ -554,6 +554,8 @@ class Daemon:
         if self.loop is not None:
             self.loop.set_navigator(plan.make_navigator(self._model or "p2de"),
                                     plan.trajectory.n + 1)
+            if world_changed and self.loop.envelope is not None:
+                self.loop.envelope.set_known_obstacles(plan.known_shapes())
             if self._until_done is not None:
                 self._until_done.new_path(self.loop.robot_t_s)
         if self.runlog is not None:

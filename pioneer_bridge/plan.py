@@ -55,6 +55,10 @@ class RunPlan:
     controller: Any  # control.config.ControllerConfig
     description: str
 
+    def known_shapes(self) -> tuple[Any, ...]:
+        """The shapes of the world's known obstacles (the planner's map; none without world)."""
+        return () if self.world is None else tuple(o.shape for o in self.world.known_obstacles())
+
     def make_navigator(self, model: str) -> Any:
         """A fresh navigator on this plan's trajectory for robot ``model`` (None without path)."""
         if self.trajectory is None:
@@ -77,7 +81,7 @@ class RunPlan:
         return ControlLoop(params, start=self.start, limits=cfg.limits, safety_cfg=cfg.safety,
                            navigator=navigator,
                            trajectory_len=0 if self.trajectory is None else self.trajectory.n + 1,
-                           envelope=Envelope(params, cfg.envelope))
+                           envelope=Envelope(params, cfg.envelope, self.known_shapes()))
 
 
 def _for_model(controller: Any, model: str) -> Any:

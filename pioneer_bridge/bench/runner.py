@@ -132,7 +132,8 @@ class Episode:
             safety_cfg=opts.safety,
             navigator=navigator,
             trajectory_len=trajectory.n + 1,
-            envelope=Envelope(params, opts.envelope),
+            envelope=Envelope(params, opts.envelope,
+                              tuple(o.shape for o in world.known_obstacles())),
         )
         self.loop.session_started(0.0)
         self.ending = RunEnding(dataclasses.replace(opts.ending, time_limit_s=self.limit_s))

@@ -74,6 +74,16 @@ class SupervisorConfig:
     # Also enter when the front group is within this time at the measured forward speed
     # (supervisor.py); 0 = off, the paper's fixed threshold only.
     ttc_s: float = 0.0
+    # Leave out of the switch and the avoidance inputs the readings the known map explains
+    # (echoes from obstacles the planner routed around, pioneer_bridge.envelope.knownmap).
+    known_map: bool = False
+    # A passage: both side groups within passage_side_mm and the sonars straight ahead beyond
+    # passage_ahead_mm; the robot tracks through it (supervisor.py). 0 = off.
+    passage_ahead_mm: float = 0.0
+    passage_side_mm: float = 0.0
+    # In a passage, steer along the path's direction and toward the middle at this many deg/s per
+    # mm off it (navigator.py); 0 = the tracking command unchanged.
+    passage_centring: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -338,6 +348,10 @@ def config_from_dict(data: dict[str, Any], source: str = "<dict>") -> Controller
         min_dwell_cycles=u.integer("min_dwell_cycles", minimum=0),
         no_reading_mm=u.number("no_reading_mm", positive=True),
         ttc_s=u.optional_number("ttc_s", 0.0, minimum=0.0),
+        known_map=u.optional_boolean("known_map", False),
+        passage_ahead_mm=u.optional_number("passage_ahead_mm", 0.0, minimum=0.0),
+        passage_side_mm=u.optional_number("passage_side_mm", 0.0, minimum=0.0),
+        passage_centring=u.optional_number("passage_centring", 0.0, minimum=0.0),
     )
     if supervisor.leave_mm < supervisor.enter_mm:
         raise u.fail("leave_mm", f"must be >= enter_mm ({supervisor.enter_mm})")

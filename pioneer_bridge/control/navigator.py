@@ -7,6 +7,9 @@ Each cycle:
 1. sonar ranges of the front ring (ARIA order 0..7, mm; None = no reading yet or out of range,
    taken as ``no_reading_mm``) are reduced to the right / front / left groups by bearing (eq 14
    read by bearing, docs/controller.md, Design choices), the poses coming from `protocol.robots`;
+   With ``[supervisor] known_map`` the switch between the controllers takes its distances
+   without the readings the known map explains (obstacles the planner routed around); the
+   avoidance controller and the passage rule see every reading;
 2. the search gives eta_min, phi_min, theta_a (eqs 3-12);
 3. both controllers are evaluated (one compiled call), the supervisor picks one (eqs 13-15);
 4. no rule fired in the active controller -> mode "stop", v = w = 0 (never "midpoint");
@@ -53,6 +56,9 @@ from pioneer_bridge.control.types import Mode, NavInput, NavOutput, Stop, StopRe
 FloatArray = npt.NDArray[np.float64]
 
 END_MISSED = StopReason.END_MISSED
+#: The sonars whose bearing is within this of the axis look down a passage (the supervisor's
+#: passage rule): on a Pioneer 2 the two at +-10 deg.
+AHEAD_DEG = 15.0
 # The budget after the end was missed (rule 7): about 30 s at the 10 Hz SIP rate, or a drive
 # back to G_N over a few times the miss distance (a U-turn and the way back) plus one metre.
 MISS_MAX_CYCLES = 300
@@ -124,6 +130,64 @@ def group_indices(model: str, groups: GroupsConfig) -> tuple[tuple[int, ...], ..
     return tuple(out)
 
 
+def ahead_indices(model: str) -> tuple[int, ...]:
+    """Front-ring sonars that look straight ahead: bearing within `AHEAD_DEG` (P2: 3 and 4)."""
+    from protocol.robots import robot_params
+
+    poses = robot_params(model).front_sonar_poses
+    return tuple(i for i, p in enumerate(poses) if abs(p.th_deg) <= AHEAD_DEG)
+
+
+#: In a passage the robot turns toward the path's direction at this rate per degree of
+#: misalignment (deg/s per deg: 1 /s) ...
+PASSAGE_ALIGN_PER_S = 1.0
+#: ... plus the centring term, and at most this fast either way (deg/s).
+PASSAGE_TURN_MAX_DEG_S = 20.0
+#: Front-ring sonars that look sideways (bearing at least this far off the axis, deg): they give
+#: the room beside the body in a passage.
+SIDE_DEG = 45.0
+
+
+def side_sonars(model: str) -> tuple[tuple[int, float, float], ...]:
+    """(index, mount y mm, bearing rad) of the front-ring sonars looking sideways (P2: 0, 1, 6,
+    7)."""
+    from protocol.robots import robot_params
+
+    poses = robot_params(model).front_sonar_poses
+    return tuple((i, p.y_mm, math.radians(p.th_deg)) for i, p in enumerate(poses)
+                 if abs(p.th_deg) >= SIDE_DEG)
+
+
+def _half_width_mm(model: str) -> float:
+    from protocol.robots import robot_params
+
+    return robot_params(model).width_mm / 2.0
+
+
+def side_room_mm(ranges: Sequence[float], sides: Sequence[tuple[int, float, float]],
+                 half_width_mm: float) -> tuple[float, float]:
+    """(right, left) room beside the body: of the sideways sonars' echoes, the smallest lateral
+    distance from the body's side (mm; inf without an echo on that side)."""
+    right = left = math.inf
+    for i, y_mm, bearing in sides:
+        lateral = y_mm + ranges[i] * math.sin(bearing)  # + = left of the robot's axis
+        if lateral > 0.0:
+            left = min(left, lateral - half_width_mm)
+        else:
+            right = min(right, -lateral - half_width_mm)
+    return right, left
+
+
+def passage_turn_deg_s(theta_a_rad: float, room_mm: tuple[float, float],
+                       centring: float) -> float:
+    """The turn in a passage: along the path's direction (theta_a), and toward the side with
+    more room, ``centring`` deg/s per mm of the difference from the middle."""
+    right, left = room_mm
+    off_centre = (left - right) / 2.0 if math.isfinite(left) and math.isfinite(right) else 0.0
+    w = PASSAGE_ALIGN_PER_S * math.degrees(theta_a_rad) + centring * off_centre
+    return max(-PASSAGE_TURN_MAX_DEG_S, min(PASSAGE_TURN_MAX_DEG_S, w))
+
+
 class Navigator:
     """Search + supervisor + controllers for one robot following one trajectory."""
 
@@ -134,6 +198,15 @@ class Navigator:
         self.supervisor = Supervisor(config.supervisor)
         self.evaluator = dual_evaluator(config)
         self.groups = group_indices(config.robot_model, config.groups)
+        self.ahead = ahead_indices(config.robot_model)
+        self.sides = side_sonars(config.robot_model)
+        self.half_width_mm = _half_width_mm(config.robot_model)
+        self.side_room_mm = (math.inf, math.inf)  # this cycle's (right, left), once prepared
+        # This cycle's, once prepared: the groups of the unforeseen obstacles' readings (all of
+        # them without ``known_map``) and the range straight ahead.
+        far = config.supervisor.no_reading_mm
+        self.switch_groups_mm: tuple[float, float, float] = (far, far, far)
+        self.ahead_mm = config.supervisor.no_reading_mm
         self.done = False
         self.missed = False  # latched: the end was missed and the budget is spent (rule 7)
         self.miss_cycles = 0  # cycles since the end was first missed
@@ -148,11 +221,20 @@ class Navigator:
         """Search and group the sonars: the controllers' inputs for this cycle."""
         far = self.config.supervisor.no_reading_mm
         sonar = list(inp.sonar_mm) if inp.sonar_mm is not None else []
+        explained = (list(inp.sonar_explained) if self.config.supervisor.known_map
+                     and inp.sonar_explained is not None else [])
         ranges = [far] * 8
         for i, r in enumerate(sonar[:8]):
             if r is not None and math.isfinite(r) and r >= 0.0:
                 ranges[i] = min(float(r), far)
+        # Known obstacles (the reference already keeps clear of them) do not switch.
+        unforeseen = [far if i < len(explained) and explained[i] else r
+                      for i, r in enumerate(ranges)]
         g = tuple(min(ranges[i] for i in idx) for idx in self.groups)
+        right, front, left = (min(unforeseen[i] for i in idx) for idx in self.groups)
+        self.switch_groups_mm = (right, front, left)
+        self.ahead_mm = min(ranges[i] for i in self.ahead)
+        self.side_room_mm = side_room_mm(ranges, self.sides, self.half_width_mm)
         result = self.search.step(inp.x_mm, inp.y_mm, inp.th_rad)
         if self._last_xy is not None and self.miss_budget_mm is not None:
             self.miss_driven_mm += math.hypot(
@@ -208,11 +290,15 @@ class Navigator:
         """Supervisor, stop and done rules: the command of this cycle."""
         # Without a measured speed, the last command is the estimate (time to collision).
         speed = self.last_v_mm_s if inp.v_mm_s is None else inp.v_mm_s
-        state = self.supervisor.step(groups, speed)
+        state = self.supervisor.step(self.switch_groups_mm, speed, ahead_mm=self.ahead_mm,
+                                     sides_mm=groups)
         mode = Mode(state.mode)
         stop: Stop | None = None
         if mode is Mode.TRACK:
             v, w, ok = tracking_out[0], tracking_out[1], fired[0]
+            centring = self.config.supervisor.passage_centring
+            if centring > 0.0 and self.supervisor.in_passage(groups, self.ahead_mm):
+                w = passage_turn_deg_s(result.theta_a_rad, self.side_room_mm, centring)
         else:
             v, w, ok = avoidance_out[0], avoidance_out[1], fired[1]
         if not ok or not (math.isfinite(v) and math.isfinite(w)):

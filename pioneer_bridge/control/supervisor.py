@@ -14,6 +14,13 @@ speed, time to collision.
   the front group is also past the time threshold by the same hysteresis band
   (front > ttc_s v + leave_mm - enter_mm), and the robot has been avoiding for at least
   ``min_dwell_cycles`` cycles.
+- A passage (``passage_ahead_mm`` > 0): obstacles on both sides, the right and the left group
+  each within ``passage_side_mm``, and the sonars that look straight ahead reading farther than
+  ``passage_ahead_mm``. The robot tracks through it (leaving avoidance at once if needed;
+  the navigator then steers toward the passage's middle, ``passage_centring``): the avoidance
+  rules turn away from the nearer side, towards the other one, where a body with 100-150 mm to
+  spare on a side gets wedged; the envelope still keeps the body off both. Neither the
+  distances nor the time to collision switch to avoidance there.
 - Without a measured speed (None) only the distances count.
 Every switch carries a reason for the log, and switches are counted.
 """
@@ -25,7 +32,7 @@ from dataclasses import dataclass
 from pioneer_bridge.control.config import SupervisorConfig
 
 GROUP_NAMES = ("right", "front", "left")
-FRONT = 1  # index of the front group in (right, front, left)
+RIGHT, FRONT, LEFT = 0, 1, 2  # indices of the groups in (right, front, left)
 
 
 @dataclass(frozen=True, slots=True)
@@ -54,16 +61,34 @@ class Supervisor:
             return 0.0
         return self.config.ttc_s * v_mm_s
 
+    def in_passage(self, groups_mm: tuple[float, float, float], ahead_mm: float | None) -> bool:
+        """Obstacles on both sides within ``passage_side_mm`` and nothing straight ahead within
+        ``passage_ahead_mm`` (off: ``passage_ahead_mm`` = 0, or the way ahead not known)."""
+        cfg = self.config
+        return (cfg.passage_ahead_mm > 0.0 and ahead_mm is not None
+                and ahead_mm > cfg.passage_ahead_mm
+                and groups_mm[RIGHT] <= cfg.passage_side_mm
+                and groups_mm[LEFT] <= cfg.passage_side_mm)
+
     def step(self, groups_mm: tuple[float, float, float],
-             v_mm_s: float | None = None) -> SupervisorState:
-        """Decide this cycle's mode from (right, front, left) group distances and the
-        measured forward speed."""
+             v_mm_s: float | None = None, ahead_mm: float | None = None,
+             sides_mm: tuple[float, float, float] | None = None) -> SupervisorState:
+        """Decide this cycle's mode from (right, front, left) group distances, the measured
+        forward speed and the range straight ahead (the sonars nearest the axis). ``sides_mm``:
+        the groups of every reading for the passage rule, when ``groups_mm`` leaves some out
+        (the known map's, `Navigator`); default ``groups_mm``."""
         cfg = self.config
         reason: str | None = None
         nearest = min(range(3), key=lambda k: groups_mm[k])
         ttc_mm = self.ttc_distance_mm(v_mm_s)
         front = groups_mm[FRONT]
-        if self.mode == "track":
+        sides = groups_mm if sides_mm is None else sides_mm
+        if self.in_passage(sides, ahead_mm):
+            if self.mode == "avoid":
+                reason = (f"passage: right {sides[RIGHT]:.0f} mm, left "
+                          f"{sides[LEFT]:.0f} mm, ahead {ahead_mm:.0f} mm")
+                self.mode = "track"
+        elif self.mode == "track":
             if groups_mm[nearest] <= cfg.enter_mm:
                 reason = (
                     f"{GROUP_NAMES[nearest]} {groups_mm[nearest]:.0f} mm <= {cfg.enter_mm:.0f} mm"

@@ -65,14 +65,16 @@ class Stop:
 @dataclass(frozen=True, slots=True)
 class NavInput:
     """One cycle's input to a navigator: the world pose (mm, rad), the front ring's latest
-    ranges (mm, ARIA order 0..7; None = no reading yet) and the measured forward speed (mm/s,
-    the SIP's; None = unknown)."""
+    ranges (mm, ARIA order 0..7; None = no reading yet), the measured forward speed (mm/s,
+    the SIP's; None = unknown) and which readings the known map explains."""
 
     x_mm: float
     y_mm: float
     th_rad: float
     sonar_mm: Sequence[float | None] | None = None
     v_mm_s: float | None = None
+    #: per front sonar: its latest reading is an echo the known map explains (None: no map)
+    sonar_explained: Sequence[bool] | None = None
 
 
 @dataclass(frozen=True, slots=True)

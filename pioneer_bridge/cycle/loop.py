@@ -269,9 +269,14 @@ class ControlLoop:
             self.envelope.observe(fresh, fired_at, self.robot_t_s)
         if self.navigator is None or self.teleop:
             return None
+        explained = None
+        if self.envelope is not None and self.envelope.memory.known is not None:
+            explained = [r is not None and r.explained
+                         for r in self.envelope.memory.latest[:FRONT_SONARS]]
         return NavInput(x_mm=self.pose.x_mm, y_mm=self.pose.y_mm, th_rad=self.pose.th_rad,
                         sonar_mm=self._sonar_mm[:FRONT_SONARS],
-                        v_mm_s=sip_trans_vel_mm_s(sip, self.params))
+                        v_mm_s=sip_trans_vel_mm_s(sip, self.params),
+                        sonar_explained=explained)
 
     def decide(self, sip: Sip, now_s: float, nav: NavOutput | None) -> CycleOutput:
         """Second half of a cycle: safety stops, limits and the commands to send."""

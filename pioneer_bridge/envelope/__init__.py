@@ -16,15 +16,17 @@ docs/envelope.md and in the docstrings of `memory`, `sweep`, `freshness`, `limit
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 
 from pioneer_bridge.envelope.backoff import BackOff
 from pioneer_bridge.envelope.body import Body, Pose, PoseLike
 from pioneer_bridge.envelope.config import EnvelopeConfig, parse_envelope
 from pioneer_bridge.envelope.freshness import FreeSpace, free_space, stopping_speed
+from pioneer_bridge.envelope.knownmap import KnownMap
 from pioneer_bridge.envelope.limiter import Verdict, VerdictKind, limit_command
 from pioneer_bridge.envelope.memory import LatestReading, SonarMemory
 from protocol import RobotParams
+from sim.geometry import Shape
 
 __all__ = [
     "BackOff",
@@ -32,6 +34,7 @@ __all__ = [
     "Envelope",
     "EnvelopeConfig",
     "FreeSpace",
+    "KnownMap",
     "LatestReading",
     "Pose",
     "PoseLike",
@@ -48,12 +51,21 @@ __all__ = [
 class Envelope:
     """One robot's memory and limiter, built from its model's parameters."""
 
-    def __init__(self, params: RobotParams, config: EnvelopeConfig | None = None) -> None:
+    def __init__(self, params: RobotParams, config: EnvelopeConfig | None = None,
+                 known_obstacles: Sequence[Shape] = ()) -> None:
+        """``known_obstacles``: the world's known obstacles (world frame), the map whose
+        echoes the memory places on their surface (`KnownMap`, ``known_echo_mm``)."""
         self.config = config if config is not None else EnvelopeConfig()
         self.body = Body.from_params(params)
         self.memory = SonarMemory(params.sonar_poses, self.config,
                                   max_range_mm=params.sonar_max_range_mm)
+        self.set_known_obstacles(known_obstacles)
         self.backoff = BackOff(self.config)
+
+    def set_known_obstacles(self, shapes: Sequence[Shape]) -> None:
+        """The known map from now on (a new world: `ctl path`); empty: none."""
+        self.memory.known = (KnownMap(shapes, self.config.known_echo_mm)
+                             if shapes and self.config.known_echo_mm > 0.0 else None)
 
     def observe(self, readings: Iterable[tuple[int, float]], pose: PoseLike, t_s: float) -> None:
         """Record sonar readings (index, range mm) fired at ``pose`` (world) and time ``t_s``,

@@ -48,11 +48,21 @@ class EnvelopeConfig:
     arc_step_mm: float = 25.0
     #: ... with at most this many points per echo (far echoes get a coarser arc).
     arc_points: int = 11
+    #: An echo within this (mm) of a known obstacle's surface along a ray of its beam is that
+    #: surface (`pioneer_bridge.envelope.knownmap`): its arc keeps only those rays' points, and
+    #: the navigator may leave it out of avoidance; 0: the known map is not used.
+    known_echo_mm: float = 80.0
     #: Full angle of the cone (deg) inside which a longer reading clears remembered points:
     #: the central half of the 30° beam, so a neighbour's cone edge does not clear a real point.
     clear_cone_deg: float = 15.0
     #: ... when the reading is longer than the point's distance by more than this (mm).
     clear_mm: float = 150.0
+    #: A new echo's arc leaves out the points that another sonar's reading of the last this
+    #: many seconds saw through (its clearing cone, ``clear_mm`` short of its range): the echo
+    #: came from elsewhere in the beam; 0: arcs are kept whole.
+    carve_s: float = 1.0
+    #: ... inside this cone (full angle, deg) of that reading.
+    carve_cone_deg: float = 30.0
     #: Translational deceleration the robot brakes with (mm/s², SETA with a negative argument).
     decel_mm_s2: float = 300.0
     #: Rotational deceleration (deg/s², SETRA negative).
@@ -89,8 +99,11 @@ _RULES: dict[str, tuple[str, float, bool, float | None]] = {
     "beam_deg": ("number", 0.0, True, 180.0),
     "arc_step_mm": ("number", 0.0, False, None),
     "arc_points": ("integer", 1.0, True, None),
+    "known_echo_mm": ("number", 0.0, True, None),
     "clear_cone_deg": ("number", 0.0, True, 180.0),
     "clear_mm": ("number", 0.0, True, None),
+    "carve_s": ("number", 0.0, True, None),
+    "carve_cone_deg": ("number", 0.0, True, 180.0),
     "decel_mm_s2": ("number", 0.0, False, None),
     "rot_decel_deg_s2": ("number", 0.0, False, None),
     "hold_s": ("number", 0.0, True, None),

@@ -18,6 +18,11 @@ on the axis, as ARIA does. Hits farther than ``hit_range_mm`` from the transduce
 replace remembered points within ``merge_mm`` of any of them, so a wall seen for seconds stays
 one arc's worth of points, always the newest.
 
+Known obstacles. With the world's known map (`pioneer_bridge.envelope.knownmap`), an echo the
+map explains (a ray of the arc meets a known surface at the echo's range, within
+``known_echo_mm``) keeps only the arc points on such rays: a known obstacle is remembered where
+it is, and its edges are not smeared across a passage beside it. Other echoes keep the whole arc.
+
 Clearing ("seen through"). A newer reading, hit or not, clears every remembered point inside the
 central ``clear_cone_deg`` of its beam that lies nearer the transducer than the reading minus
 ``clear_mm``: the sound went past where the point was and came back from farther (or not at
@@ -46,6 +51,7 @@ import numpy.typing as npt
 
 from pioneer_bridge.envelope.body import PoseLike
 from pioneer_bridge.envelope.config import EnvelopeConfig
+from pioneer_bridge.envelope.knownmap import KnownMap
 from protocol import SonarPose
 
 __all__ = ["LatestReading", "SonarMemory"]
@@ -69,20 +75,26 @@ class LatestReading:
     #: The far end of the range: the echo (a hit) or as far as the sonar saw free.
     end_x_mm: float
     end_y_mm: float
+    #: The known map explains this echo (`pioneer_bridge.envelope.knownmap`): a hit at the
+    #: range of a known obstacle's surface in the beam. False for no echo, or without a map.
+    explained: bool = False
 
 
 class SonarMemory:
     """World points of recent sonar echoes, with time, travel and seen-through clearing."""
 
     def __init__(self, sonar_poses: Sequence[SonarPose], config: EnvelopeConfig | None = None,
-                 *, max_range_mm: float = 5000.0) -> None:
+                 *, max_range_mm: float = 5000.0, known: KnownMap | None = None) -> None:
         if not max_range_mm > 0.0:
             raise ValueError(f"max_range_mm must be > 0, got {max_range_mm!r}")
         self.config = config if config is not None else EnvelopeConfig()
+        #: The known obstacles, to narrow the arcs of the echoes they explain (None: no map).
+        self.known = known if known is not None and len(known) else None
         self.sonar_poses = tuple(sonar_poses)
         self.max_range_mm = float(max_range_mm)
         self.rejected = 0
         self._clear_cos = math.cos(math.radians(self.config.clear_cone_deg) / 2.0)
+        self._carve_cos = math.cos(math.radians(self.config.carve_cone_deg) / 2.0)
         self.clear()
 
     def clear(self) -> None:
@@ -142,18 +154,29 @@ class SonarMemory:
         # only across the remembered points.
         c, s = math.cos(pose.th_rad), math.sin(pose.th_rad)
         fired: list[LatestReading] = []
+        arcs: list[tuple[int, FloatArray]] = []
         for i, r in good:
             m = self.sonar_poses[i]
             ox, oy = pose.x_mm + c * m.x_mm - s * m.y_mm, pose.y_mm + s * m.x_mm + c * m.y_mm
             heading = pose.th_rad + math.radians(m.th_deg)
+            hit = r < self.max_range_mm and r <= self.config.hit_range_mm
+            angles = self._arc_angles(heading, r) if hit else np.zeros(0)
+            on_map = (self.known.surface_rays(ox, oy, angles, r) if self.known is not None
+                      else np.zeros(angles.shape[0], dtype=bool))
+            explained = bool(on_map.any())
+            if explained:  # the arc where the known surface is, not across the whole beam
+                angles = angles[on_map]
+            if hit:
+                arcs.append((i, np.column_stack((ox + r * np.cos(angles),
+                                                 oy + r * np.sin(angles)))))
             reading = LatestReading(i, r, float(t_s), ox, oy, heading, m.th_deg,
-                                    ox + r * math.cos(heading), oy + r * math.sin(heading))
+                                    ox + r * math.cos(heading), oy + r * math.sin(heading),
+                                    explained)
             self._latest[i] = reading
             fired.append(reading)
-        keep = self._not_seen_through(fired)
-        arcs = [self._arc(f) for f in fired
-                if f.range_mm < self.max_range_mm and f.range_mm <= self.config.hit_range_mm]
-        new = np.concatenate(arcs) if arcs else np.zeros((0, 2))
+        keep = ~self._seen_through(self._xy, fired)
+        new = np.concatenate([self._carve(i, arc, t_s) for i, arc in arcs]) if arcs else (
+            np.zeros((0, 2)))
         if arcs and self._t.size and self.config.merge_mm > 0.0:
             dx = self._xy[:, 0, None] - new[:, 0]
             dy = self._xy[:, 1, None] - new[:, 1]
@@ -162,33 +185,49 @@ class SonarMemory:
         self._t = np.concatenate((self._t[keep], np.full(len(new), float(t_s))))
         self._odo = np.concatenate((self._odo[keep], np.full(len(new), self.travel_mm)))
 
-    def _arc(self, f: LatestReading) -> FloatArray:
-        """The points of an echo: the arc at its range across the beam, centred on the axis,
-        at most ``arc_step_mm`` apart up to ``arc_points`` points (one point with no beam)."""
+    def _arc_angles(self, heading_rad: float, range_mm: float) -> FloatArray:
+        """The directions of an echo's points: the arc at its range across the beam, centred
+        on the axis, at most ``arc_step_mm`` apart up to ``arc_points`` points (the axis alone
+        with no beam)."""
         cfg = self.config
         half = math.radians(cfg.beam_deg) / 2.0
-        side = min(math.ceil(f.range_mm * half / cfg.arc_step_mm), (cfg.arc_points - 1) // 2)
+        side = min(math.ceil(range_mm * half / cfg.arc_step_mm), (cfg.arc_points - 1) // 2)
         if side <= 0:
-            return np.array([[f.end_x_mm, f.end_y_mm]])
-        angles = f.heading_rad + np.linspace(-half, half, 2 * side + 1)
-        return np.column_stack((f.origin_x_mm + f.range_mm * np.cos(angles),
-                                f.origin_y_mm + f.range_mm * np.sin(angles)))
+            return np.array([heading_rad])
+        return heading_rad + np.linspace(-half, half, 2 * side + 1)
 
-    def _not_seen_through(self, fired: list[LatestReading]) -> npt.NDArray[np.bool_]:
-        """Mask of remembered points that none of the ``fired`` readings has seen through."""
-        if not self._t.size:
-            return np.ones(0, dtype=bool)
-        ox = np.array([f.origin_x_mm for f in fired])
-        oy = np.array([f.origin_y_mm for f in fired])
-        ux = np.array([math.cos(f.heading_rad) for f in fired])
-        uy = np.array([math.sin(f.heading_rad) for f in fired])
-        reach = np.array([f.range_mm for f in fired]) - self.config.clear_mm
-        dx = self._xy[:, 0, None] - ox                                      # (N, M)
-        dy = self._xy[:, 1, None] - oy
+    def _carve(self, index: int, arc: FloatArray, t_s: float) -> FloatArray:
+        """The arc of sonar ``index`` without the points that another sonar's reading of the
+        last ``carve_s`` saw through (the echo came from elsewhere in the beam); all of it if
+        that would leave none."""
+        if self.config.carve_s <= 0.0:
+            return arc
+        others = [r for r in self._latest
+                  if r is not None and r.index != index and t_s - r.t_s <= self.config.carve_s]
+        if not others:
+            return arc
+        through = self._seen_through(arc, others, self._carve_cos)
+        return arc if through.all() else arc[~through]
+
+    def _seen_through(self, xy: FloatArray, readings: Sequence[LatestReading],
+                      cone_cos: float | None = None) -> npt.NDArray[np.bool_]:
+        """Which points (N, 2) lie inside the cone (cosine of its half angle; default the
+        clearing cone) of one of ``readings``, nearer its transducer than its range less
+        ``clear_mm``."""
+        cos_half = self._clear_cos if cone_cos is None else cone_cos
+        if not xy.shape[0] or not readings:
+            return np.zeros(xy.shape[0], dtype=bool)
+        ox = np.array([f.origin_x_mm for f in readings])
+        oy = np.array([f.origin_y_mm for f in readings])
+        ux = np.array([math.cos(f.heading_rad) for f in readings])
+        uy = np.array([math.sin(f.heading_rad) for f in readings])
+        reach = np.array([f.range_mm for f in readings]) - self.config.clear_mm
+        dx = xy[:, 0, None] - ox                                            # (N, M)
+        dy = xy[:, 1, None] - oy
         dist = np.sqrt(dx * dx + dy * dy)
         # Inside the clearing cone: the angle off the axis is at most half the cone.
-        through = (dist < reach) & (dx * ux + dy * uy >= dist * self._clear_cos)
-        return np.asarray(~np.logical_or.reduce(through, axis=1), dtype=bool)
+        through = (dist < reach) & (dx * ux + dy * uy >= dist * cos_half)
+        return np.asarray(np.logical_or.reduce(through, axis=1), dtype=bool)
 
     def _decay(self, t_s: float) -> None:
         cfg = self.config

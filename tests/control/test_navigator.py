@@ -94,6 +94,27 @@ def test_output_fields_and_avoid_switch() -> None:
     assert out.global_search == "start"
 
 
+def test_readings_the_known_map_explains_do_not_switch_default_but_switch_paper() -> None:
+    # The front sonar reads 300 mm, an echo from an obstacle on the planner's map: `default`
+    # ([supervisor] known_map) keeps tracking; `paper` avoids. Both report what the sonar saw
+    # (the avoidance controller's inputs).
+    traj = line_trajectory((0.0, 0.0), (3000.0, 0.0), 20.0)
+    sonar = [None, None, None, 300.0, None, None, None, None]
+    explained = [False, False, False, True, False, False, False, False]
+    assert DEFAULT.supervisor.known_map and not PAPER.supervisor.known_map
+    out = Navigator(DEFAULT, traj).step(NavInput(0.0, 0.0, 0.0, sonar,
+                                                 sonar_explained=explained))
+    assert out.mode == "track" and out.groups_mm == (5000.0, 300.0, 5000.0)
+    paper = Navigator(PAPER, traj).step(NavInput(0.0, 0.0, 0.0, sonar,
+                                                 sonar_explained=explained))
+    assert paper.mode == "avoid" and paper.groups_mm is not None
+    assert paper.groups_mm[1] == 300.0
+    # Not explained: default avoids as before.
+    unknown = Navigator(DEFAULT, traj).step(NavInput(0.0, 0.0, 0.0, sonar,
+                                                     sonar_explained=[False] * 8))
+    assert unknown.mode == "avoid"
+
+
 def test_stop_when_no_rule_fired() -> None:
     traj = line_trajectory((0.0, 0.0), (3000.0, 0.0), 20.0)
     nav = Navigator(DEFAULT, traj)
@@ -148,3 +169,42 @@ def test_bad_sonar_values_are_ignored() -> None:
     traj = line_trajectory((0.0, 0.0), (3000.0, 0.0), 20.0)
     out = Navigator(DEFAULT, traj).step(NavInput(0.0, 0.0, 0.0, [math.nan, -5.0, 9000.0]))
     assert out.groups_mm == (5000.0, 5000.0, 5000.0) and out.mode == "track"
+
+
+def test_side_room_is_the_lateral_room_beside_the_body() -> None:
+    from pioneer_bridge.control.navigator import side_room_mm, side_sonars
+
+    sides = side_sonars("p2de")
+    assert [i for i, _, _ in sides] == [0, 1, 6, 7]  # +-90 and +-50 deg
+    far = [5000.0] * 8
+    assert side_room_mm(far, sides, 212.5)[0] > 3000.0  # nothing near on either side
+    ranges = list(far)
+    ranges[0], ranges[7] = 100.0, 250.0  # the 90 deg sonars sit 136 mm off the axis
+    right, left = side_room_mm(ranges, sides, 212.5)
+    assert left == pytest.approx(136.0 + 100.0 - 212.5)
+    assert right == pytest.approx(136.0 + 250.0 - 212.5)
+
+
+def test_in_a_passage_the_robot_aligns_with_the_path_and_moves_to_the_middle() -> None:
+    from pioneer_bridge.control.navigator import PASSAGE_TURN_MAX_DEG_S, passage_turn_deg_s
+
+    # Aligned and centred: straight on. 60 mm more room on the left: 0.2 deg/s per mm of the
+    # 30 mm off the middle, to the left. Misaligned by 5 deg to the right of the path: 5 deg/s
+    # back. Never faster than the cap.
+    assert passage_turn_deg_s(0.0, (150.0, 150.0), 0.2) == 0.0
+    assert passage_turn_deg_s(0.0, (120.0, 180.0), 0.2) == pytest.approx(6.0)
+    assert passage_turn_deg_s(math.radians(5.0), (150.0, 150.0), 0.2) == pytest.approx(5.0)
+    assert passage_turn_deg_s(0.0, (0.0, 1000.0), 0.2) == PASSAGE_TURN_MAX_DEG_S
+    assert passage_turn_deg_s(0.0, (math.inf, 100.0), 0.2) == 0.0  # one side unseen: align only
+
+
+def test_default_centres_in_a_passage_and_paper_does_not() -> None:
+    # Obstacles beside the body, 171 mm of room on the left and 250 mm on the right, the way
+    # ahead free, the robot on the path and aligned: `default` turns toward the roomier right
+    # side; `paper` avoids (its rules turn from the nearer obstacle).
+    traj = line_trajectory((0.0, 0.0), (3000.0, 0.0), 20.0)
+    sonar = [248.0, 380.0, 5000.0, 5000.0, 5000.0, 5000.0, 600.0, 326.0]
+    out = Navigator(DEFAULT, traj).step(NavInput(0.0, 0.0, 0.0, sonar))
+    assert out.mode == "track" and out.w_deg_s < 0.0
+    paper = Navigator(PAPER, traj).step(NavInput(0.0, 0.0, 0.0, sonar))
+    assert paper.mode == "avoid"

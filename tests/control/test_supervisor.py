@@ -112,3 +112,41 @@ def test_ttc_is_off_in_paper_on_in_default_and_checked() -> None:
             config_from_dict(data, source="t.toml")
     del data["supervisor"]["ttc_s"]                     # absent: off, as files written before it
     assert config_from_dict(data).supervisor.ttc_s == 0.0
+
+
+def _passage_supervisor(**kw: float) -> Supervisor:
+    settings = {"passage_ahead_mm": 1000.0, "passage_side_mm": 450.0, **kw}
+    return Supervisor(SupervisorConfig(350.0, 450.0, 5, FAR, ttc_s=1.8, **settings))
+
+
+def test_a_passage_is_tracked_through_and_ends_avoidance_at_once() -> None:
+    sup = _passage_supervisor()
+    # Both sides near, nothing straight ahead for 3 m: no switch, at speed either.
+    assert sup.step((300.0, 320.0, 310.0), 350.0, ahead_mm=3000.0).mode == "track"
+    assert sup.switches == 0
+    # Avoiding an obstacle on the right, then walls on both sides and the way ahead open: the
+    # robot tracks again at once, the dwell notwithstanding, with the reason.
+    sup = _passage_supervisor()
+    assert sup.step((300.0, FAR, FAR), 100.0, ahead_mm=FAR).mode == "avoid"
+    state = sup.step((300.0, 340.0, 400.0), 100.0, ahead_mm=2000.0)
+    assert state.mode == "track"
+    assert state.switch_reason == "passage: right 300 mm, left 400 mm, ahead 2000 mm"
+
+
+@pytest.mark.parametrize(("groups", "ahead"), [
+    ((300.0, 320.0, 310.0), 900.0),     # something straight ahead within 1 m
+    ((300.0, 320.0, 460.0), 3000.0),    # the left side is open: not a passage
+    ((460.0, 320.0, 300.0), 3000.0),    # the right side is open
+    ((300.0, 320.0, 310.0), None),      # the way ahead not known
+])
+def test_anything_else_near_both_sides_switches_as_before(
+        groups: tuple[float, float, float], ahead: float | None) -> None:
+    assert _passage_supervisor().step(groups, 100.0, ahead_mm=ahead).mode == "avoid"
+
+
+def test_the_passage_rule_is_off_in_paper_and_when_zero() -> None:
+    paper = load_controller_config("paper").supervisor
+    assert paper.passage_ahead_mm == 0.0
+    assert load_controller_config("default").supervisor.passage_ahead_mm > 0.0
+    sup = _passage_supervisor(passage_ahead_mm=0.0)
+    assert sup.step((300.0, 320.0, 310.0), 100.0, ahead_mm=FAR).mode == "avoid"

@@ -372,3 +372,26 @@ def test_over_a_lossy_link_the_envelope_checks_each_command_until_the_next_sip()
     assert run({k for k in range(20, 200) if k % 3 == 0}) == pytest.approx(0.3)
     rng = np.random.default_rng(2)
     assert run({k for k in range(20, 200) if rng.random() < 0.45}) == pytest.approx(0.3)
+
+
+def test_the_navigator_is_told_which_readings_the_known_map_explains() -> None:
+    # A known wall whose face is 1000 mm ahead of the start; sonar 3 (166, 27 mm, 10° left)
+    # meets it at (1000 - 166) / cos 10° along its axis.
+    from sim.geometry import Box
+
+    face_mm = (1000.0 - 166.0) / math.cos(math.radians(10.0))
+
+    def explained(range_mm: float, known: bool = True) -> Any:
+        nav = Scripted(Out(0.0, 0.0))
+        envelope = Envelope(P2DE, known_obstacles=[Box(1000.0, -1000.0, 1200.0, 1000.0)]
+                            if known else [])
+        loop = ControlLoop(P2DE, start=ORIGIN, limits=Limits(), safety_cfg=Safety(),
+                           navigator=nav, trajectory_len=11, envelope=envelope)
+        raw = round(range_mm / P2DE.range_conv_mm)
+        loop.on_sip(Sip(flags=MOTORS_ON), 0.0)
+        loop.on_sip(Sip(flags=MOTORS_ON, sonar=(SonarReading(3, raw),)), 0.1)
+        return nav.inputs[-1].sonar_explained
+
+    assert explained(face_mm) == [False, False, False, True, False, False, False, False]
+    assert explained(face_mm - 300.0) == [False] * 8  # something nearer than the wall
+    assert explained(face_mm, known=False) is None  # no map: the navigator is told nothing

@@ -8,6 +8,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGE = ROOT / "pioneer_bridge" / "envelope"
+SHARED_GEOMETRY = "sim.geometry"
 FORBIDDEN = {"asyncio", "socket", "serial", "time", "logging", "threading", "os", "pathlib",
              "datetime", "random"}
 
@@ -30,4 +31,15 @@ def test_the_envelope_imports_no_io_and_no_clock() -> None:
             root = name.split(".")[0]
             assert root not in FORBIDDEN, f"{path.name} imports {name}"
             assert (root in sys.stdlib_module_names or root in ("numpy", "protocol")
-                    or name.startswith("pioneer_bridge.envelope")), f"{path.name} imports {name}"
+                    or name.startswith("pioneer_bridge.envelope")
+                    or name == SHARED_GEOMETRY), f"{path.name} imports {name}"
+
+
+def test_the_shared_geometry_the_known_map_casts_with_is_pure_too() -> None:
+    # knownmap.py casts sonar rays with the world model's geometry (one definition of a shape
+    # and of a ray hitting it, as the emulator's sonar uses).
+    path = ROOT / "sim" / "geometry.py"
+    for name in _imports(path):
+        root = name.split(".")[0]
+        assert root not in FORBIDDEN, f"{path.name} imports {name}"
+        assert root in sys.stdlib_module_names or root == "numpy", f"{path.name} imports {name}"
