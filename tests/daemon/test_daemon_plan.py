@@ -91,3 +91,27 @@ def test_absurdly_fine_spacing_is_refused(tmp_path: Path) -> None:
                      "spacing_mm = 1e-9\n")
     with pytest.raises(PlanError, match=r"fine\.toml: path\.spacing_mm"):
         build_plan(DaemonConfig(path=PathSource(world=world)))
+
+
+def test_the_loop_gets_the_worlds_known_obstacles_as_the_envelopes_map(tmp_path: Path) -> None:
+    world = tmp_path / "w.toml"
+    world.write_text(WORLD + """
+[[obstacles]]
+kind = "box"
+min = [500.0, 600.0]
+max = [700.0, 800.0]
+
+[[obstacles]]
+kind = "circle"
+center = [-500.0, 600.0]
+radius = 100.0
+known = false
+""")
+    plan = build_plan(DaemonConfig(path=PathSource(world=world)))
+    assert len(plan.known_shapes()) == 1  # the unforeseen circle is not on the map
+    loop = plan.make_loop("p2de", DaemonConfig())
+    assert loop.envelope is not None and loop.envelope.memory.known is not None
+    assert len(loop.envelope.memory.known) == 1
+    # No world (a CSV path, a shape, no path) gives no map.
+    bare = build_plan(DaemonConfig()).make_loop("p2de", DaemonConfig())
+    assert bare.envelope is not None and bare.envelope.memory.known is None
