@@ -57,7 +57,7 @@ class RunPlan:
 
     def known_shapes(self) -> tuple[Any, ...]:
         """The shapes of the world's known obstacles (the planner's map; none without world)."""
-        return () if self.world is None else tuple(o.shape for o in self.world.known_obstacles())
+        return () if self.world is None else self.world.known_shapes()
 
     def make_navigator(self, model: str) -> Any:
         """A fresh navigator on this plan's trajectory for robot ``model`` (None without path)."""

@@ -148,6 +148,10 @@ class World:
         """The obstacles on the planner's map."""
         return tuple(o for o in self.obstacles if o.known)
 
+    def known_shapes(self) -> tuple[Shape, ...]:
+        """The shapes of the obstacles on the planner's map (the envelope's known map)."""
+        return tuple(o.shape for o in self.known_obstacles())
+
     def unforeseen_obstacles(self) -> tuple[Obstacle, ...]:
         """The obstacles only the emulated world has (``known = false``)."""
         return tuple(o for o in self.obstacles if not o.known)

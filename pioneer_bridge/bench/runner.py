@@ -132,8 +132,7 @@ class Episode:
             safety_cfg=opts.safety,
             navigator=navigator,
             trajectory_len=trajectory.n + 1,
-            envelope=Envelope(params, opts.envelope,
-                              tuple(o.shape for o in world.known_obstacles())),
+            envelope=Envelope(params, opts.envelope, world.known_shapes()),
         )
         self.loop.session_started(0.0)
         self.ending = RunEnding(dataclasses.replace(opts.ending, time_limit_s=self.limit_s))

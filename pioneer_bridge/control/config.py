@@ -74,8 +74,9 @@ class SupervisorConfig:
     # Also enter when the front group is within this time at the measured forward speed
     # (supervisor.py); 0 = off, the paper's fixed threshold only.
     ttc_s: float = 0.0
-    # Leave out of the switch and the avoidance inputs the readings the known map explains
-    # (echoes from obstacles the planner routed around, pioneer_bridge.envelope.knownmap).
+    # Leave out of the track/avoid switch the readings the known map explains (echoes from
+    # obstacles the planner routed around, pioneer_bridge.envelope.knownmap); the avoidance
+    # controller still sees them.
     known_map: bool = False
     # A passage: both side groups within passage_side_mm and the sonars straight ahead beyond
     # passage_ahead_mm; the robot tracks through it (supervisor.py). 0 = off.

@@ -206,7 +206,7 @@ class Navigator:
         # them without ``known_map``) and the range straight ahead.
         far = config.supervisor.no_reading_mm
         self.switch_groups_mm: tuple[float, float, float] = (far, far, far)
-        self.ahead_mm = config.supervisor.no_reading_mm
+        self.ahead_mm = far
         self.done = False
         self.missed = False  # latched: the end was missed and the budget is spent (rule 7)
         self.miss_cycles = 0  # cycles since the end was first missed
@@ -297,7 +297,7 @@ class Navigator:
         if mode is Mode.TRACK:
             v, w, ok = tracking_out[0], tracking_out[1], fired[0]
             centring = self.config.supervisor.passage_centring
-            if centring > 0.0 and self.supervisor.in_passage(groups, self.ahead_mm):
+            if centring > 0.0 and state.in_passage:
                 w = passage_turn_deg_s(result.theta_a_rad, self.side_room_mm, centring)
         else:
             v, w, ok = avoidance_out[0], avoidance_out[1], fired[1]

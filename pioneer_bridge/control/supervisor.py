@@ -43,6 +43,7 @@ class SupervisorState:
     switch_reason: str | None
     switches: int
     cycles_in_mode: int  # cycles run in this mode, this one included
+    in_passage: bool = False  # the passage rule held this cycle
 
 
 class Supervisor:
@@ -83,7 +84,8 @@ class Supervisor:
         ttc_mm = self.ttc_distance_mm(v_mm_s)
         front = groups_mm[FRONT]
         sides = groups_mm if sides_mm is None else sides_mm
-        if self.in_passage(sides, ahead_mm):
+        passage = self.in_passage(sides, ahead_mm)
+        if passage:
             if self.mode == "avoid":
                 reason = (f"passage: right {sides[RIGHT]:.0f} mm, left "
                           f"{sides[LEFT]:.0f} mm, ahead {ahead_mm:.0f} mm")
@@ -113,4 +115,4 @@ class Supervisor:
         else:
             self.switches += 1
             self.cycles_in_mode = 1  # this cycle already runs in the new mode
-        return SupervisorState(self.mode, reason, self.switches, self.cycles_in_mode)
+        return SupervisorState(self.mode, reason, self.switches, self.cycles_in_mode, passage)

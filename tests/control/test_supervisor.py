@@ -122,7 +122,8 @@ def _passage_supervisor(**kw: float) -> Supervisor:
 def test_a_passage_is_tracked_through_and_ends_avoidance_at_once() -> None:
     sup = _passage_supervisor()
     # Both sides near, nothing straight ahead for 3 m: no switch, at speed either.
-    assert sup.step((300.0, 320.0, 310.0), 350.0, ahead_mm=3000.0).mode == "track"
+    state = sup.step((300.0, 320.0, 310.0), 350.0, ahead_mm=3000.0)
+    assert state.mode == "track" and state.in_passage
     assert sup.switches == 0
     # Avoiding an obstacle on the right, then walls on both sides and the way ahead open: the
     # robot tracks again at once, the dwell notwithstanding, with the reason.
@@ -141,7 +142,8 @@ def test_a_passage_is_tracked_through_and_ends_avoidance_at_once() -> None:
 ])
 def test_anything_else_near_both_sides_switches_as_before(
         groups: tuple[float, float, float], ahead: float | None) -> None:
-    assert _passage_supervisor().step(groups, 100.0, ahead_mm=ahead).mode == "avoid"
+    state = _passage_supervisor().step(groups, 100.0, ahead_mm=ahead)
+    assert state.mode == "avoid" and not state.in_passage
 
 
 def test_the_passage_rule_is_off_in_paper_and_when_zero() -> None:
