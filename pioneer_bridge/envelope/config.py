@@ -38,7 +38,8 @@ class EnvelopeConfig:
     memory_points: int = 500
     #: Hits farther than this from the transducer are not remembered (ARIA keeps 3000 mm).
     hit_range_mm: float = 3000.0
-    #: A new hit replaces remembered points closer to it than this (mm; ARIA: 50).
+    #: A new hit replaces remembered points inside its beam closer to it than this (mm; ARIA:
+    #: 50).
     merge_mm: float = 50.0
     #: Full width (deg) of a sonar's cone: an echo is placed on an arc across it, since the
     #: nearest surface may lie anywhere in the cone (30°: MobileSim's field of view,
@@ -58,8 +59,8 @@ class EnvelopeConfig:
     #: ... when the reading is longer than the point's distance by more than this (mm).
     clear_mm: float = 150.0
     #: A new echo's arc leaves out the points that another sonar's reading of the last this
-    #: many seconds saw through (its clearing cone, ``clear_mm`` short of its range): the echo
-    #: came from elsewhere in the beam; 0: arcs are kept whole.
+    #: many seconds saw through (``clear_mm`` short of its range), and later readings carve
+    #: it the same way: the echo came from elsewhere in the beam; 0: arcs are kept whole.
     carve_s: float = 1.0
     #: ... inside this cone (full angle, deg) of that reading.
     carve_cone_deg: float = 30.0

@@ -15,8 +15,18 @@ as an arc at the range across the beam (``beam_deg``, centred on the axis): poin
 and the limiter would guard a point where the surface is not. ``beam_deg`` = 0 places one point
 on the axis, as ARIA does. Hits farther than ``hit_range_mm`` from the transducer are not kept
 (3000 mm, as ARIA; a 30° cone is 1.6 m wide there, too vague to steer by). A new hit's points
-replace remembered points within ``merge_mm`` of any of them, so a wall seen for seconds stays
-one arc's worth of points, always the newest.
+replace remembered points within ``merge_mm`` of any of them that lie inside its beam, so a wall
+seen for seconds stays one arc's worth of points, always the newest. A point outside the beam
+stays even when it is that close to the arc's end: the echo says nothing of it, and it may be
+the corner of a box whose side the arc lies on (replacing it too let a rear corner pass a box's
+corner at 83 mm, ``random-1-117``).
+
+Carving. Each arc remembers which echo it came from. The echo came from some point of the arc,
+not from all of them: a point of it that another sonar's reading saw through (inside that
+reading's ``carve_cone_deg``, nearer the transducer than its range less ``clear_mm``) is left
+out, when the arc is made (readings of the last ``carve_s``) and whenever a later reading sees
+through part of it. An arc is never emptied this way: if every point of it is seen through, it
+is kept whole (the readings disagree; the memory keeps the echo).
 
 Known obstacles. With the world's known map (`pioneer_bridge.envelope.knownmap`), an echo the
 map explains (a ray of the arc meets a known surface at the echo's range, within
@@ -95,6 +105,9 @@ class SonarMemory:
         self.rejected = 0
         self._clear_cos = math.cos(math.radians(self.config.clear_cone_deg) / 2.0)
         self._carve_cos = math.cos(math.radians(self.config.carve_cone_deg) / 2.0)
+        # Beam 0 (the axis only): an echo replaces what is near it anywhere.
+        self._beam_cos = (math.cos(math.radians(self.config.beam_deg) / 2.0)
+                          if self.config.beam_deg > 0.0 else -1.0)
         self.clear()
 
     def clear(self) -> None:
@@ -102,6 +115,8 @@ class SonarMemory:
         self._xy: FloatArray = np.zeros((0, 2))
         self._t: FloatArray = np.zeros(0)
         self._odo: FloatArray = np.zeros(0)
+        self._arc: npt.NDArray[np.int64] = np.zeros(0, dtype=np.int64)  # the echo of each point
+        self._arcs_made = 0
         self._latest: list[LatestReading | None] = [None] * len(self.sonar_poses)
         self._last_xy: tuple[float, float] | None = None
         self.travel_mm = 0.0
@@ -174,16 +189,49 @@ class SonarMemory:
                                     explained)
             self._latest[i] = reading
             fired.append(reading)
-        keep = ~self._seen_through(self._xy, fired)
-        new = np.concatenate([self._carve(i, arc, t_s) for i, arc in arcs]) if arcs else (
-            np.zeros((0, 2)))
-        if arcs and self._t.size and self.config.merge_mm > 0.0:
-            dx = self._xy[:, 0, None] - new[:, 0]
-            dy = self._xy[:, 1, None] - new[:, 1]
-            keep &= ~np.logical_or.reduce(dx * dx + dy * dy < self.config.merge_mm ** 2, axis=1)
+        keep = ~self._seen_through(self._xy, fired) & ~self._narrowed(fired)
+        carved = [(i, self._carve(i, arc, t_s)) for i, arc in arcs]
+        if self._t.size and self.config.merge_mm > 0.0:
+            for i, arc in carved:
+                keep &= ~self._replaced(arc, self._latest[i])
+        new = np.concatenate([arc for _, arc in carved]) if carved else np.zeros((0, 2))
         self._xy = np.concatenate((self._xy[keep], new))
         self._t = np.concatenate((self._t[keep], np.full(len(new), float(t_s))))
         self._odo = np.concatenate((self._odo[keep], np.full(len(new), self.travel_mm)))
+        ids = [np.full(len(arc), self._arcs_made + k, dtype=np.int64)
+               for k, (_, arc) in enumerate(carved)]
+        self._arcs_made += len(carved)
+        self._arc = np.concatenate([self._arc[keep], *ids])
+
+    def _narrowed(self, fired: Sequence[LatestReading]) -> npt.NDArray[np.bool_]:
+        """Which remembered points the new ``fired`` readings carve away from their echoes'
+        arcs: inside a reading's carving cone, short of its range by ``clear_mm``, while other
+        points of the same arc are not (the echo came from one of those); an arc that every
+        such reading sees through is kept whole, as when it was made."""
+        if self.config.carve_s <= 0.0 or not self._t.size:
+            return np.zeros(self._t.shape[0], dtype=bool)
+        through = self._seen_through(self._xy, fired, self._carve_cos)
+        if not through.any():
+            return through
+        _, arc_of = np.unique(self._arc, return_inverse=True)
+        left = np.bincount(arc_of, weights=~through) > 0
+        return np.asarray(through & left[arc_of], dtype=bool)
+
+    def _replaced(self, arc: FloatArray, reading: LatestReading | None) -> npt.NDArray[np.bool_]:
+        """Which remembered points a new echo's ``arc`` replaces: those within ``merge_mm`` of
+        one of its points and inside the beam of the ``reading`` that made it. A point outside
+        the beam (the corner of a box beside the arc's end) is something this echo did not
+        look at, and stays."""
+        xy = self._xy
+        if reading is None or not arc.shape[0]:
+            return np.zeros(xy.shape[0], dtype=bool)
+        dx = xy[:, 0, None] - arc[:, 0]
+        dy = xy[:, 1, None] - arc[:, 1]
+        near = np.logical_or.reduce(dx * dx + dy * dy < self.config.merge_mm ** 2, axis=1)
+        ox, oy = xy[:, 0] - reading.origin_x_mm, xy[:, 1] - reading.origin_y_mm
+        dist = np.sqrt(ox * ox + oy * oy)
+        along = ox * math.cos(reading.heading_rad) + oy * math.sin(reading.heading_rad)
+        return np.asarray(near & (along >= dist * self._beam_cos), dtype=bool)
 
     def _arc_angles(self, heading_rad: float, range_mm: float) -> FloatArray:
         """The directions of an echo's points: the arc at its range across the beam, centred
@@ -235,6 +283,8 @@ class SonarMemory:
                                                      <= cfg.memory_travel_mm)
         if not np.logical_and.reduce(keep):
             self._xy, self._t, self._odo = self._xy[keep], self._t[keep], self._odo[keep]
+            self._arc = self._arc[keep]
         extra = self._t.size - cfg.memory_points
         if extra > 0:
             self._xy, self._t, self._odo = self._xy[extra:], self._t[extra:], self._odo[extra:]
+            self._arc = self._arc[extra:]

@@ -190,3 +190,58 @@ def test_a_new_arc_replaces_the_old_one_it_overlaps() -> None:
     m = P2DE.sonar_poses[3]
     assert len(mem) == 9
     assert np.hypot(mem.points[:, 0] - m.x_mm, mem.points[:, 1] - m.y_mm) == pytest.approx(310.0)
+
+
+def _in_cone(index: int, point: Any, full_deg: float, pose: Pose = ORIGIN) -> bool:
+    """Whether ``point`` lies within ``full_deg`` / 2 of sonar ``index``'s axis (by its bearing)."""
+    m = P2DE.sonar_poses[index]
+    c, s = math.cos(pose.th_rad), math.sin(pose.th_rad)
+    ox, oy = pose.x_mm + c * m.x_mm - s * m.y_mm, pose.y_mm + s * m.x_mm + c * m.y_mm
+    off = math.degrees(math.atan2(point[1] - oy, point[0] - ox)) - math.degrees(pose.th_rad)
+    off = (off - m.th_deg + 180.0) % 360.0 - 180.0
+    return abs(off) <= full_deg / 2.0
+
+
+def test_a_new_arc_replaces_only_points_inside_its_beam() -> None:
+    # Sonars 2 and 3 (30° and 10° left) both echo at 400 mm: the two arcs overlap at one end.
+    mem = _memory(beam_deg=30.0, arc_step_mm=25.0, arc_points=11, merge_mm=50.0, carve_s=0.0)
+    mem.observe([(2, 400.0)], ORIGIN, 0.0)
+    old = mem.points.copy()
+    mem.observe([(3, 400.0)], ORIGIN, 0.1)
+    new = np.array([_arc(3, 400.0, off) for off in np.linspace(-15.0, 15.0, 11)])
+    assert mem.points[-11:].tolist() == [pytest.approx(p) for p in new.tolist()]
+    near = [bool(np.hypot(*(new - p).T).min() < 50.0) for p in old]
+    inside = [_in_cone(3, p, 30.0) for p in old]
+    replaced = [n and i for n, i in zip(near, inside, strict=True)]
+    # Both cases occur: near points inside the new beam, and near points just outside it.
+    assert any(replaced) and any(n and not i for n, i in zip(near, inside, strict=True))
+    kept = [p for p, r in zip(old.tolist(), replaced, strict=True) if not r]
+    assert mem.points[:-11].tolist() == [pytest.approx(p) for p in kept]
+
+
+def test_a_later_reading_carves_the_part_of_an_older_arc_it_sees_through() -> None:
+    mem = _memory(beam_deg=30.0, arc_step_mm=25.0, arc_points=11, carve_s=1.0,
+                  carve_cone_deg=30.0, clear_cone_deg=15.0)
+    mem.observe([(3, 600.0)], ORIGIN, 0.0)
+    arc = mem.points.copy()
+    mem.observe([(4, 5000.0)], ORIGIN, 0.1)     # sonar 4 (10° right) reads free
+    seen = [_in_cone(4, p, 30.0) for p in arc]
+    assert 0 < sum(seen) < len(arc)
+    assert not any(_in_cone(4, p, 15.0) for p in arc)   # carved, not cleared
+    assert mem.points.tolist() == [pytest.approx(p) for p, s in zip(arc.tolist(), seen,
+                                                                     strict=True) if not s]
+
+
+def test_an_arc_that_a_reading_sees_through_everywhere_is_kept_whole() -> None:
+    mem = _memory(beam_deg=30.0, arc_step_mm=25.0, arc_points=11, carve_s=1.0,
+                  carve_cone_deg=90.0, clear_cone_deg=15.0)
+    mem.observe([(3, 600.0)], ORIGIN, 0.0)
+    arc = mem.points.copy()
+    assert all(_in_cone(2, p, 90.0) for p in arc) and not any(_in_cone(2, p, 15.0) for p in arc)
+    mem.observe([(2, 5000.0)], ORIGIN, 0.1)     # the echo came from somewhere on the arc
+    assert mem.points.tolist() == [pytest.approx(p) for p in arc.tolist()]
+    # Without carving, the free reading of sonar 4 in the test above removes nothing.
+    plain = _memory(beam_deg=30.0, arc_step_mm=25.0, arc_points=11, carve_s=0.0)
+    plain.observe([(3, 600.0)], ORIGIN, 0.0)
+    plain.observe([(4, 5000.0)], ORIGIN, 0.1)
+    assert len(plain) == len(arc)
