@@ -19,7 +19,9 @@ For the commanded (v, w):
    >= 0.1, the rest); the first group holding a safe candidate decides. Nothing safe: stop.
 
 A stop cannot undo what is in flight: if even stopping would bring the body within the margin,
-the verdict is STOPPED and its clearance says how close the prediction gets.
+the candidate whose sweep keeps the body farthest from the points is sent (a turn away while
+the robot brakes can keep more than the stop, which brakes the turn too), or the stop if none
+keeps at least 1 mm more; the verdict's clearance says how close the prediction gets.
 """
 
 from __future__ import annotations
@@ -44,6 +46,9 @@ FloatArray = npt.NDArray[np.float64]
 
 #: How much nearer an already-too-close point may get (mm): rounding only.
 _NO_NEARER_MM = 1e-3
+#: When nothing keeps the margin, how much more clearance (mm) a moving candidate must keep
+#: than the stop to be sent instead of it.
+_BETTER_THAN_STOP_MM = 1.0
 
 
 class VerdictKind(Enum):
@@ -129,18 +134,33 @@ def limit_command(v_mm_s: float, w_deg_s: float, *, pose: PoseLike, v_meas_mm_s:
 
     # Best first: candidates in groups of falling share of the command kept; the first group
     # with a safe one decides (each check costs about the same for up to ten candidates).
+    tried: list[tuple[_Candidate, float]] = []
     for cands in _candidate_groups(v, w):
         checked = _check(_commands(cands, v, w), local, motion, body, config)
+        tried += zip(cands, checked.clearance.tolist(), strict=True)
         best = _best(cands, checked.safe, v, w)
         if best is not None:
             break
     if best is None:
         stop = len(cands) - 1
-        notes.append(f"stopped: {first.worst}" if checked.safe[stop] else
-                     f"stopped, but the motion in flight already comes within the margin "
-                     f"({checked.clearance[stop]:.0f} mm): {first.worst}")
-        return _verdict(v_mm_s, w_deg_s, 0.0, 0.0, notes,
-                        min(float(checked.clearance[stop]), spared), considered)
+        stop_clear = float(checked.clearance[stop])
+        if checked.safe[stop]:
+            notes.append(f"stopped: {first.worst}")
+            return _verdict(v_mm_s, w_deg_s, 0.0, 0.0, notes, min(stop_clear, spared),
+                            considered)
+        # Even a stop comes within the margin: what is in flight decides. Take the candidate
+        # that keeps the body farthest from the points; the stop unless one clearly does better.
+        least, least_clear = max(tried, key=lambda t: t[1])
+        if least.family is _STOP or least_clear < stop_clear + _BETTER_THAN_STOP_MM:
+            notes.append(f"stopped, but the motion in flight already comes within the margin "
+                         f"({stop_clear:.0f} mm): {first.worst}")
+            return _verdict(v_mm_s, w_deg_s, 0.0, 0.0, notes, min(stop_clear, spared),
+                            considered)
+        notes.append(f"{least.label()}, the least unsafe ({least_clear:.0f} mm; stopped: "
+                     f"{stop_clear:.0f} mm): {first.worst}")
+        lv, lw = least.scales
+        return _verdict(v_mm_s, w_deg_s, lv * v, lw * w_deg_s, notes,
+                        min(least_clear, spared), considered)
     chosen = cands[best]
     notes.append(f"{chosen.label()}: {first.worst}")
     sv, sw = chosen.scales

@@ -249,3 +249,21 @@ def test_a_command_that_stays_in_force_longer_is_checked_for_as_long() -> None:
                           points=np.array(WALL_AHEAD), body=BODY, config=CFG, age_s=0.05,
                           latency_s=0.03, hold_s=0.0)
     assert short.v_mm_s == pytest.approx(one_period.v_mm_s)
+
+
+def test_when_even_a_stop_comes_too_close_the_move_that_keeps_most_is_sent() -> None:
+    # Driving at 300 mm/s with a point ahead of the left front corner: braking straight brings
+    # the corner to 54 mm; the asked right turn, slowed, swings it away while braking.
+    point = [(420.0, 262.0)]
+    s = _scenario(vm=300.0, react=0.13)
+    stop = sweep_clearance(s, 0.0, 0.0, point)
+    assert stop < MARGIN
+    verdict = _limit(300.0, -30.0, point, vm=300.0, age=0.1)
+    assert verdict.kind is VerdictKind.SLOWED and "the least unsafe" in verdict.reason
+    assert verdict.w_deg_s == -30.0 and 0.0 < verdict.v_mm_s < 300.0
+    got = sweep_clearance(s, verdict.v_mm_s, verdict.w_deg_s, point)
+    assert got > stop + 20.0
+    assert verdict.clearance_mm == pytest.approx(got, abs=2.0)
+    # Turning toward the point, every candidate does worse than the stop: the stop is sent.
+    toward = _limit(300.0, 30.0, point, vm=300.0, age=0.1)
+    assert toward.kind is VerdictKind.STOPPED and "in flight" in toward.reason

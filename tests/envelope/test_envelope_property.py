@@ -61,6 +61,11 @@ def _check(pose: Pose, points: list[tuple[float, float]], v: float, w: float, vm
     if verdict.kind is VerdictKind.STOPPED and (vm, wm) != (0.0, 0.0):
         return  # the motion in flight may already be past saving; a stop is all there is
     got = sweep_clearance(s, verdict.v_mm_s, verdict.w_deg_s, world)
+    if "the least unsafe" in verdict.reason:
+        # Past saving, a move was sent instead of the stop: it must keep at least as much.
+        assert (vm, wm) != (0.0, 0.0), verdict
+        assert got >= sweep_clearance(s, 0.0, 0.0, world) - TOLERANCE_MM, (verdict, got)
+        return
     assert got >= CFG.margin_mm - TOLERANCE_MM, (verdict, got)
 
 
