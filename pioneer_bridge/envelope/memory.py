@@ -105,8 +105,10 @@ class SonarMemory:
         self.rejected = 0
         self._clear_cos = math.cos(math.radians(self.config.clear_cone_deg) / 2.0)
         self._carve_cos = math.cos(math.radians(self.config.carve_cone_deg) / 2.0)
-        # Beam 0 (the axis only): an echo replaces what is near it anywhere.
-        self._beam_cos = (math.cos(math.radians(self.config.beam_deg) / 2.0)
+        # The beam whose points a new echo replaces, a degree wider than the beam, so that the
+        # arc's own end points (on the edge) count as inside it whatever the rounding; beam 0
+        # (the axis only): an echo replaces what is near it anywhere.
+        self._beam_cos = (math.cos(math.radians(self.config.beam_deg / 2.0 + 1.0))
                           if self.config.beam_deg > 0.0 else -1.0)
         self.clear()
 

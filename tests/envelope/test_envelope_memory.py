@@ -211,7 +211,7 @@ def test_a_new_arc_replaces_only_points_inside_its_beam() -> None:
     new = np.array([_arc(3, 400.0, off) for off in np.linspace(-15.0, 15.0, 11)])
     assert mem.points[-11:].tolist() == [pytest.approx(p) for p in new.tolist()]
     near = [bool(np.hypot(*(new - p).T).min() < 50.0) for p in old]
-    inside = [_in_cone(3, p, 30.0) for p in old]
+    inside = [_in_cone(3, p, 32.0) for p in old]   # the beam and a degree each side
     replaced = [n and i for n, i in zip(near, inside, strict=True)]
     # Both cases occur: near points inside the new beam, and near points just outside it.
     assert any(replaced) and any(n and not i for n, i in zip(near, inside, strict=True))
@@ -245,3 +245,16 @@ def test_an_arc_that_a_reading_sees_through_everywhere_is_kept_whole() -> None:
     plain.observe([(3, 600.0)], ORIGIN, 0.0)
     plain.observe([(4, 5000.0)], ORIGIN, 0.1)
     assert len(plain) == len(arc)
+
+
+def test_the_same_readings_again_do_not_grow_the_memory() -> None:
+    # A robot standing still hears the same echoes every cycle: each new arc replaces the last,
+    # its end points on the beam's edge included.
+    mem = _memory(beam_deg=30.0, arc_step_mm=25.0, arc_points=11, merge_mm=50.0)
+    readings = [(9, 506.48), (10, 711.79), (3, 640.0)]
+    pose = Pose(2970.0, 0.0, 0.3)
+    mem.observe(readings, pose, 0.0)
+    first = len(mem)
+    for k in range(1, 30):
+        mem.observe(readings, pose, 0.1 * k)
+    assert len(mem) == first
