@@ -200,10 +200,10 @@ class SonarMemory:
         self._xy = np.concatenate((self._xy[keep], new))
         self._t = np.concatenate((self._t[keep], np.full(len(new), float(t_s))))
         self._odo = np.concatenate((self._odo[keep], np.full(len(new), self.travel_mm)))
-        ids = [np.full(len(arc), self._arcs_made + k, dtype=np.int64)
-               for k, (_, arc) in enumerate(carved)]
+        ids = self._arcs_made + np.repeat(np.arange(len(carved), dtype=np.int64),
+                                          [len(arc) for _, arc in carved])
         self._arcs_made += len(carved)
-        self._arc = np.concatenate([self._arc[keep], *ids])
+        self._arc = np.concatenate((self._arc[keep], ids))
 
     def _narrowed(self, fired: Sequence[LatestReading]) -> npt.NDArray[np.bool_]:
         """Which remembered points the new ``fired`` readings carve away from their echoes'
@@ -230,10 +230,8 @@ class SonarMemory:
         dx = xy[:, 0, None] - arc[:, 0]
         dy = xy[:, 1, None] - arc[:, 1]
         near = np.logical_or.reduce(dx * dx + dy * dy < self.config.merge_mm ** 2, axis=1)
-        ox, oy = xy[:, 0] - reading.origin_x_mm, xy[:, 1] - reading.origin_y_mm
-        dist = np.sqrt(ox * ox + oy * oy)
-        along = ox * math.cos(reading.heading_rad) + oy * math.sin(reading.heading_rad)
-        return np.asarray(near & (along >= dist * self._beam_cos), dtype=bool)
+        _, inside = _in_cones(xy, [reading], self._beam_cos)
+        return np.asarray(near & inside[:, 0], dtype=bool)
 
     def _arc_angles(self, heading_rad: float, range_mm: float) -> FloatArray:
         """The directions of an echo's points: the arc at its range across the beam, centred
@@ -267,16 +265,9 @@ class SonarMemory:
         cos_half = self._clear_cos if cone_cos is None else cone_cos
         if not xy.shape[0] or not readings:
             return np.zeros(xy.shape[0], dtype=bool)
-        ox = np.array([f.origin_x_mm for f in readings])
-        oy = np.array([f.origin_y_mm for f in readings])
-        ux = np.array([math.cos(f.heading_rad) for f in readings])
-        uy = np.array([math.sin(f.heading_rad) for f in readings])
+        dist, inside = _in_cones(xy, readings, cos_half)
         reach = np.array([f.range_mm for f in readings]) - self.config.clear_mm
-        dx = xy[:, 0, None] - ox                                            # (N, M)
-        dy = xy[:, 1, None] - oy
-        dist = np.sqrt(dx * dx + dy * dy)
-        # Inside the clearing cone: the angle off the axis is at most half the cone.
-        through = (dist < reach) & (dx * ux + dy * uy >= dist * cos_half)
+        through = (dist < reach) & inside
         return np.asarray(np.logical_or.reduce(through, axis=1), dtype=bool)
 
     def _decay(self, t_s: float) -> None:
@@ -290,3 +281,18 @@ class SonarMemory:
         if extra > 0:
             self._xy, self._t, self._odo = self._xy[extra:], self._t[extra:], self._odo[extra:]
             self._arc = self._arc[extra:]
+
+
+def _in_cones(xy: FloatArray, readings: Sequence[LatestReading],
+              cos_half: float) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
+    """For points (N, 2) and readings (M): each point's distance from each reading's transducer
+    and whether it lies inside that reading's cone (the angle off the axis at most the half
+    angle whose cosine is ``cos_half``), both (N, M)."""
+    ox = np.array([f.origin_x_mm for f in readings])
+    oy = np.array([f.origin_y_mm for f in readings])
+    ux = np.array([math.cos(f.heading_rad) for f in readings])
+    uy = np.array([math.sin(f.heading_rad) for f in readings])
+    dx = xy[:, 0, None] - ox
+    dy = xy[:, 1, None] - oy
+    dist = np.sqrt(dx * dx + dy * dy)
+    return dist, dx * ux + dy * uy >= dist * cos_half
