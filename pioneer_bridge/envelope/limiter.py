@@ -20,8 +20,10 @@ For the commanded (v, w):
 
 A stop cannot undo what is in flight: if even stopping would bring the body within the margin,
 the candidate whose sweep keeps the body farthest from the points is sent (a turn away while
-the robot brakes can keep more than the stop, which brakes the turn too), or the stop if none
-keeps at least 1 mm more; the verdict's clearance says how close the prediction gets.
+the robot brakes can keep more than the stop, which brakes the turn too), or the stop unless
+one surely keeps at least 1 mm more: the best few are swept again with a finer step, and a
+move's lower bound between samples must beat the stop's sampled clearance. The verdict's
+clearance says how close the prediction gets.
 """
 
 from __future__ import annotations
@@ -46,9 +48,12 @@ FloatArray = npt.NDArray[np.float64]
 
 #: How much nearer an already-too-close point may get (mm): rounding only.
 _NO_NEARER_MM = 1e-3
-#: When nothing keeps the margin, how much more clearance (mm) a moving candidate must keep
-#: than the stop to be sent instead of it.
+#: When nothing keeps the margin, how much more clearance (mm) a moving candidate must surely
+#: keep than the stop to be sent instead of it.
 _BETTER_THAN_STOP_MM = 1.0
+#: ... and how many of the best moving candidates are swept again, with the step divided by:
+_LEAST_UNSAFE_POOL = 3
+_LEAST_UNSAFE_REFINE = 20
 
 
 class VerdictKind(Enum):
@@ -81,7 +86,8 @@ class Verdict:
 @dataclass(frozen=True, slots=True)
 class _Checked:
     safe: npt.NDArray[np.bool_]      # (C,)
-    clearance: FloatArray            # (C,)
+    clearance: FloatArray            # (C,) the smallest sampled clearance
+    bound: FloatArray                # (C,) a lower bound on the clearance between samples too
     worst: str                       # what makes the first candidate unsafe ("" if safe)
 
 
@@ -148,10 +154,9 @@ def limit_command(v_mm_s: float, w_deg_s: float, *, pose: PoseLike, v_meas_mm_s:
             notes.append(f"stopped: {first.worst}")
             return _verdict(v_mm_s, w_deg_s, 0.0, 0.0, notes, min(stop_clear, spared),
                             considered)
-        # Even a stop comes within the margin: what is in flight decides. Take the candidate
-        # that keeps the body farthest from the points; the stop unless one clearly does better.
-        least, least_clear = max(tried, key=lambda t: t[1])
-        if least.family is _STOP or least_clear < stop_clear + _BETTER_THAN_STOP_MM:
+        # Even a stop comes within the margin: what is in flight decides.
+        least, least_clear, stop_clear = _least_unsafe(tried, v, w, local, motion, body, config)
+        if least is None:
             notes.append(f"stopped, but the motion in flight already comes within the margin "
                          f"({stop_clear:.0f} mm): {first.worst}")
             return _verdict(v_mm_s, w_deg_s, 0.0, 0.0, notes, min(stop_clear, spared),
@@ -204,9 +209,9 @@ def _freshness_cap(v: float, pose: PoseLike, body: Body, config: EnvelopeConfig,
 
 
 def _check(cands: FloatArray, local: FloatArray, motion: Motion, body: Body,
-           config: EnvelopeConfig) -> _Checked:
+           config: EnvelopeConfig, refine: int = 1) -> _Checked:
     """Which candidates (C, 2: v mm/s, w rad/s) are safe among start-frame points ``local``."""
-    sw = sweep(motion, cands[:, 0], cands[:, 1], body, config.sweep_step_mm)
+    sw = sweep(motion, cands[:, 0], cands[:, 1], body, config.sweep_step_mm, refine)
     clear = body_clearances(sw, body, local)                                # (C, S, N)
     # Plain ufunc reductions: at these sizes ndarray.min / .max cost more than the arithmetic.
     slack = np.maximum.reduce(sw.step_mm, axis=1) / 2.0                     # (C,)
@@ -219,7 +224,31 @@ def _check(cands: FloatArray, local: FloatArray, motion: Motion, body: Body,
     safe = np.logical_and.reduce(ok, axis=1)
     worst = "" if safe[0] else _describe(local, start, lowest[0], between[0], close[0],
                                          config.margin_mm)
-    return _Checked(safe, np.minimum.reduce(lowest, axis=1), worst)
+    return _Checked(safe, np.minimum.reduce(lowest, axis=1), np.minimum.reduce(between, axis=1),
+                    worst)
+
+
+def _least_unsafe(tried: list[tuple[_Candidate, float]], v: float, w: float, local: FloatArray,
+                  motion: Motion, body: Body, config: EnvelopeConfig
+                  ) -> tuple[_Candidate | None, float, float]:
+    """When even the stop comes within the margin: the moving candidate that surely keeps the
+    body farther from the points than the stop, its clearance and the stop's (both sampled on
+    the finer sweep); (None, nan, stop's): send the stop.
+
+    The samples can miss a sweep's closest approach by up to half a step, enough to rank two
+    close candidates the wrong way round. So the few best are swept again with a finer step,
+    and a move is only sent if its lower bound (`Sweep.step_mm`) beats by `_BETTER_THAN_STOP_MM`
+    the stop's smallest sampled clearance, which the stop's true one cannot exceed."""
+    moving = sorted((t for t in tried if t[0].family is not _STOP), key=lambda t: -t[1])
+    pool = [c for c, _ in moving[:_LEAST_UNSAFE_POOL]] + [_Candidate(_STOP, 0.0)]
+    checked = _check(_commands(pool, v, w), local, motion, body, config, _LEAST_UNSAFE_REFINE)
+    stop_clear = float(checked.clearance[-1])
+    if len(pool) == 1:
+        return None, math.nan, stop_clear
+    j = int(np.argmax(checked.bound[:-1]))
+    if checked.bound[j] < stop_clear + _BETTER_THAN_STOP_MM:
+        return None, math.nan, stop_clear
+    return pool[j], float(checked.clearance[j]), stop_clear
 
 
 def _describe(near: FloatArray, start: FloatArray, lowest: FloatArray, between: FloatArray,

@@ -8,7 +8,8 @@ Motion model (per axis, translation and rotation alike; ``u`` is the axis' speed
 2. *Command*, for ``hold_s`` (until the next cycle's command can take over): the speed goes to
    the candidate's. Speeding up is taken as instant (the farthest the robot could go);
    slowing down, or reversing, ramps at the deceleration (the firmware ramps, docs/p2os.md §3
-   SETA/SETRA), reversing through zero and then at once to the new speed.
+   SETA/SETRA), reversing through zero and then at once to the new speed (a speed that reaches
+   zero just as the hold ends has not reversed yet: the braking starts from rest).
 3. *Braking* to a stop at the deceleration: the stop the next cycle could still command.
 
 The pose is integrated exactly for these piecewise-linear speeds in path length and heading,
@@ -77,7 +78,7 @@ def ramp(u0: npt.ArrayLike, target: npt.ArrayLike, decel: npt.ArrayLike,
     slope = np.sign(u0a) * acc
     m = np.minimum(ta, t_ramp)
     covered = (u0a - slope * m / 2.0) * m + ca * (ta - m)
-    speed = np.where(ta < t_ramp, u0a - slope * ta, ca)
+    speed = np.where(ta <= t_ramp, u0a - slope * ta, ca)
     return speed, covered
 
 
@@ -123,8 +124,9 @@ def motion_bound(motion: Motion, v_mm_s: float, w_rad_s: float, radius_mm: float
 
 
 def sweep(motion: Motion, v_mm_s: npt.ArrayLike, w_rad_s: npt.ArrayLike, body: Body,
-          step_mm: float) -> Sweep:
-    """Sample the body's predicted motion for candidates (v, w) (1-D arrays of length C).
+          step_mm: float, refine: int = 1) -> Sweep:
+    """Sample the body's predicted motion for candidates (v, w) (1-D arrays of length C);
+    ``refine`` > 1 divides the step and multiplies the sample caps by it (a closer look).
 
     Both axes are computed at once as the rows of one array: C rows of translation (mm), then
     C rows of rotation (rad), whose motion bound is the angle times the corner radius. This
@@ -139,30 +141,32 @@ def sweep(motion: Motion, v_mm_s: npt.ArrayLike, w_rad_s: npt.ArrayLike, body: B
     decel = np.array([motion.decel_mm_s2] * n_c + [motion.rot_decel_rad_s2] * n_c)[:, None]
     weight = np.array([1.0] * n_c + [radius] * n_c)[:, None]
     t1, hold = max(motion.react_s, 0.0), max(motion.hold_s, 0.0)
+    step_mm /= refine
+    caps = [cap * refine for cap in _MAX_SAMPLES]
     speed0 = np.abs(u0)
     slope0 = np.sign(u0) * decel
 
     # Phase 1, in flight at the measured speeds.
     rate1 = abs(motion.v_mm_s) + radius * abs(motion.w_rad_s)
-    k1 = _samples(rate1 * t1, step_mm, _MAX_SAMPLES[0])
+    k1 = _samples(rate1 * t1, step_mm, caps[0])
     cov1 = u0 * (t1 * _grid(k1))                                          # (2C, k1+1)
 
     # Phase 2, the candidate for hold_s (as `ramp`).
     peak_w = np.maximum(speed0, np.abs(target)) * weight
-    k2 = _samples(_largest(peak_w[:n_c] + peak_w[n_c:]) * hold, step_mm, _MAX_SAMPLES[1])
+    k2 = _samples(_largest(peak_w[:n_c] + peak_w[n_c:]) * hold, step_mm, caps[1])
     tau2 = hold * _grid(k2)
     t_ramp = np.where(u0 * target >= 0.0, np.maximum(speed0 - np.abs(target), 0.0),
                       speed0) / decel
     m2 = np.minimum(tau2, t_ramp)
     cov2 = (u0 - slope0 * m2 * 0.5) * m2 + target * (tau2 - m2)
-    speed2 = np.abs(np.where(tau2 < t_ramp, u0 - slope0 * tau2, target))
+    speed2 = np.abs(np.where(tau2 <= t_ramp, u0 - slope0 * tau2, target))
 
     # Phase 3, braking to a stop from the end of phase 2; each axis stops on its own.
-    end = np.where(hold < t_ramp, u0 - slope0 * hold, target)             # (2C, 1)
+    end = np.where(hold <= t_ramp, u0 - slope0 * hold, target)            # (2C, 1)
     t_stop = np.abs(end) / decel
     t3 = np.maximum(t_stop[:n_c], t_stop[n_c:])                           # (C, 1)
     brake_w = end * end / (2.0 * decel) * weight
-    k3 = _samples(_largest(brake_w[:n_c] + brake_w[n_c:]), step_mm, _MAX_SAMPLES[2])
+    k3 = _samples(_largest(brake_w[:n_c] + brake_w[n_c:]), step_mm, caps[2])
     # Braking intervals shrink in time as the speed falls, so each covers about as much.
     tau3 = np.concatenate((t3, t3)) * _braking_grid(k3)                   # (2C, k3+1)
     m3 = np.minimum(tau3, t_stop)

@@ -88,3 +88,11 @@ def sweep_clearance(s: Scenario, v_cmd: float, w_cmd_deg: float,
     if not len(pts):
         return math.inf
     return min(clearance(s, x, y, th, pts) for x, y, th in trajectory(s, v_cmd, w_cmd_deg))
+
+
+def best_clearance(s: Scenario, points: npt.ArrayLike, v_max: float = 400.0,
+                   w_max_deg: float = 100.0) -> float:
+    """The largest smallest clearance any command on a grid (|v| <= v_max, |w| <= w_max_deg)
+    keeps: what the motion in flight leaves to be saved. Slow (a few seconds)."""
+    speeds, turns = np.linspace(-v_max, v_max, 17), np.linspace(-w_max_deg, w_max_deg, 9)
+    return max(sweep_clearance(s, v, w, points) for v in speeds for w in turns)

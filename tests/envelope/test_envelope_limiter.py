@@ -267,3 +267,16 @@ def test_when_even_a_stop_comes_too_close_the_move_that_keeps_most_is_sent() -> 
     # Turning toward the point, every candidate does worse than the stop: the stop is sent.
     toward = _limit(300.0, 30.0, point, vm=300.0, age=0.1)
     assert toward.kind is VerdictKind.STOPPED and "in flight" in toward.reason
+
+
+def test_a_move_is_sent_instead_of_the_stop_only_if_it_surely_keeps_more() -> None:
+    # Spinning left at 95 deg/s with a point 118 mm off the right side, near the rear: the
+    # rear corner swings into it whatever is sent. Backing slowly looks a millimetre better
+    # than the stop on the sweep's usual samples, but is 2 mm worse: the stop is sent.
+    point = [(-45.5, -330.5)]
+    s = _scenario(wm=95.0, react=0.25)
+    stop = sweep_clearance(s, 0.0, 0.0, point)
+    assert stop < 0.0 and sweep_clearance(s, -30.0, 0.0, point) < stop - 1.0
+    verdict = _limit(-150.0, 0.0, point, wm=95.0, age=0.25, latency=0.0)
+    assert verdict.kind is VerdictKind.STOPPED and "in flight" in verdict.reason
+    assert verdict.clearance_mm == pytest.approx(stop, abs=1.0)

@@ -1,17 +1,20 @@
 """Properties: from outside the margin, the returned command's sweep (brute force on the
-emulator's own drive, tests/envelope/brute.py) stays outside it; the limiter never raises and
-only ever scales the command down."""
+emulator's own drive, tests/envelope/brute.py) stays outside it, or, where the motion in flight
+leaves no command that could, does about as well as the best command of a grid; a move sent
+instead of a stop that is past saving keeps at least the stop's clearance; the limiter never
+raises and only ever scales the command down."""
 
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from pioneer_bridge.envelope import Body, EnvelopeConfig, Pose, VerdictKind, limit_command
-from tests.envelope.brute import Scenario, clearance, sweep_clearance
+from tests.envelope.brute import Scenario, best_clearance, clearance, sweep_clearance
 
 BODY = Body(210.0, 301.0, 425.0)
 CFG = EnvelopeConfig()
@@ -19,6 +22,13 @@ CFG = EnvelopeConfig()
 # its own model. Points the limiter only keeps from getting nearer than they are (within the
 # sampling slack of the margin) may dip below by a fraction of a millimetre between samples.
 TOLERANCE_MM = 1.0
+# The suite draws the same examples every run, so that a run cannot fail on a new draw; to hunt
+# for counterexamples, set PIONEER_BRIDGE_PROPERTY_EXAMPLES (say 3000): that many random ones.
+_SEARCH = int(os.environ.get("PIONEER_BRIDGE_PROPERTY_EXAMPLES", "0"))
+
+
+def _examples(n: int) -> settings:
+    return settings(max_examples=_SEARCH or n, deadline=None, derandomize=not _SEARCH)
 
 
 
@@ -66,10 +76,15 @@ def _check(pose: Pose, points: list[tuple[float, float]], v: float, w: float, vm
         assert (vm, wm) != (0.0, 0.0), verdict
         assert got >= sweep_clearance(s, 0.0, 0.0, world) - TOLERANCE_MM, (verdict, got)
         return
-    assert got >= CFG.margin_mm - TOLERANCE_MM, (verdict, got)
+    if got < CFG.margin_mm - TOLERANCE_MM:
+        # Allowed only where the motion in flight leaves no command that keeps the margin
+        # (moving toward a point just outside it, say): then the command must do about as
+        # well as the best of a grid of commands (computed only here: it takes seconds).
+        best = best_clearance(s, world)
+        assert got >= min(best, CFG.margin_mm) - TOLERANCE_MM, (verdict, got, best)
 
 
-@settings(max_examples=80, deadline=None)
+@_examples(80)
 @given(points=body_points, v=speed, w=turn, age=st.floats(0.0, 0.4),
        latency=st.floats(0.0, 0.15), th=st.floats(-math.pi, math.pi))
 def test_from_standstill_the_command_never_sweeps_into_the_margin(
@@ -78,7 +93,7 @@ def test_from_standstill_the_command_never_sweeps_into_the_margin(
     _check(Pose(500.0, -300.0, th), points, v, w, 0.0, 0.0, age, latency)
 
 
-@settings(max_examples=80, deadline=None)
+@_examples(80)
 @given(points=body_points, v=speed, w=turn, vm=any_speed, wm=any_turn, age=st.floats(0.0, 0.3),
        latency=st.floats(0.0, 0.1))
 def test_while_moving_a_command_other_than_stop_never_sweeps_into_the_margin(
@@ -90,7 +105,7 @@ def test_while_moving_a_command_other_than_stop_never_sweeps_into_the_margin(
 finite = st.floats(-1e5, 1e5)
 
 
-@settings(max_examples=200, deadline=None)
+@_examples(200)
 @given(points=st.lists(st.tuples(finite, finite), max_size=12), v=any_speed, w=any_turn,
        vm=any_speed, wm=any_turn, age=st.floats(0.0, 5.0), latency=st.floats(0.0, 1.0),
        x=finite, y=finite, th=st.floats(-10.0, 10.0))

@@ -88,6 +88,18 @@ def test_ramp_speeds_up_at_once_and_slows_at_the_deceleration() -> None:
     assert float(covered) == pytest.approx(150.0 - 100.0)
 
 
+def test_a_reversal_that_reaches_zero_as_the_command_ends_has_not_reversed() -> None:
+    # 30 mm/s forward, told to back at 396 mm/s: the ramp reaches zero just as the hold ends
+    # (0.1 s at 300 mm/s²), so the braking that follows starts from rest, not from -396 mm/s
+    # (found by the limiter's property test: the jump made the sweep back 220 mm).
+    s = Scenario(v_meas_mm_s=30.0, react_s=0.0, hold_s=0.1)
+    sw = sweep(_motion(s), [-396.0], [0.0], BODY, 25.0)
+    speed, _ = ramp(30.0, -396.0, 300.0, 0.1)
+    assert float(speed) == pytest.approx(0.0, abs=1e-9)
+    end_x = trajectory(s, -396.0, 0.0)[-1][0]
+    assert sw.x_mm[0, -1] == pytest.approx(end_x, abs=0.5) and sw.x_mm[0, -1] > 0.0
+
+
 def test_clearances_are_the_signed_distance_to_the_rectangle() -> None:
     sw = sweep(Motion(0.0, 0.0, 0.0, 0.0, 300.0, 1.0), [0.0], [0.0], BODY, 25.0)
     pts = np.array([[310.0, 0.0], [0.0, -312.5], [-401.0, 0.0], [310.0, 312.5], [0.0, 0.0]])
