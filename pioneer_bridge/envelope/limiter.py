@@ -243,9 +243,7 @@ def _least_unsafe(tried: list[tuple[_Candidate, float]], v: float, w: float, loc
     pool = [c for c, _ in moving[:_LEAST_UNSAFE_POOL]] + [_Candidate(_STOP, 0.0)]
     checked = _check(_commands(pool, v, w), local, motion, body, config, _LEAST_UNSAFE_REFINE)
     stop_clear = float(checked.clearance[-1])
-    if len(pool) == 1:
-        return None, math.nan, stop_clear
-    j = int(np.argmax(checked.bound[:-1]))
+    j = int(np.argmax(checked.bound[:-1]))  # never empty: a moving command has scaled ones
     if checked.bound[j] < stop_clear + _BETTER_THAN_STOP_MM:
         return None, math.nan, stop_clear
     return pool[j], float(checked.clearance[j]), stop_clear
