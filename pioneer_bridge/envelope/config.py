@@ -58,6 +58,13 @@ class EnvelopeConfig:
     clear_cone_deg: float = 15.0
     #: ... when the reading is longer than the point's distance by more than this (mm).
     clear_mm: float = 150.0
+    #: A reading with no echo neither clears nor carves a point nearer its transducer than
+    #: this (mm): a surface met at a grazing angle returns no echo (specular loss), and a point
+    #: forgotten that near the body is soon a contact; 0: no echo clears like any reading ...
+    no_echo_keep_mm: float = 500.0
+    #: ... while the point is at most this old (s): an echo is believed over no echo for so
+    #: long, then no echo clears it as any longer reading does.
+    no_echo_keep_s: float = 1.0
     #: A new echo's arc leaves out the points that another sonar's reading of the last this
     #: many seconds saw through (``clear_mm`` short of its range), and later readings carve
     #: it the same way: the echo came from elsewhere in the beam; 0: arcs are kept whole.
@@ -103,6 +110,8 @@ _RULES: dict[str, tuple[str, float, bool, float | None]] = {
     "known_echo_mm": ("number", 0.0, True, None),
     "clear_cone_deg": ("number", 0.0, True, 180.0),
     "clear_mm": ("number", 0.0, True, None),
+    "no_echo_keep_mm": ("number", 0.0, True, None),
+    "no_echo_keep_s": ("number", 0.0, True, None),
     "carve_s": ("number", 0.0, True, None),
     "carve_cone_deg": ("number", 0.0, True, 180.0),
     "decel_mm_s2": ("number", 0.0, False, None),

@@ -37,9 +37,14 @@ Clearing ("seen through"). A newer reading, hit or not, clears every remembered 
 central ``clear_cone_deg`` of its beam that lies nearer the transducer than the reading minus
 ``clear_mm``: the sound went past where the point was and came back from farther (or not at
 all), so nothing is there now. Only the central part of the 30° beam clears, so a neighbour's
-overlapping cone edge does not erase an obstacle it merely grazed; a surface met at a grazing
-angle can still return no echo (specular loss) and clear points of itself, which is why the
-clearing needs the reading to be clearly longer.
+overlapping cone edge does not erase an obstacle it merely grazed.
+
+No echo near the body. A surface met at a grazing angle returns no echo (specular loss): the
+edges of a wedge pointing at the robot can stay silent to every sonar while the body closes on
+them. So a reading with no echo at all neither clears nor carves a point nearer its transducer
+than ``no_echo_keep_mm`` while that point is at most ``no_echo_keep_s`` old; a longer echo
+still clears it (the sound came back from beyond), and after that time no echo clears it too,
+so arcs spread into free space near the body do not block it for their whole life.
 
 Decay. A point is forgotten ``memory_s`` after it was recorded, or once the robot has driven
 ``memory_travel_mm`` since (odometry path length; turning on the spot adds nothing), whichever
@@ -191,7 +196,8 @@ class SonarMemory:
                                     explained)
             self._latest[i] = reading
             fired.append(reading)
-        keep = ~self._seen_through(self._xy, fired) & ~self._narrowed(fired)
+        age = float(t_s) - self._t
+        keep = ~self._seen_through(self._xy, fired, age_s=age) & ~self._narrowed(fired, age)
         carved = [(i, self._carve(i, arc, t_s)) for i, arc in arcs]
         if self._t.size and self.config.merge_mm > 0.0:
             for i, arc in carved:
@@ -205,14 +211,15 @@ class SonarMemory:
         self._arcs_made += len(carved)
         self._arc = np.concatenate((self._arc[keep], ids))
 
-    def _narrowed(self, fired: Sequence[LatestReading]) -> npt.NDArray[np.bool_]:
+    def _narrowed(self, fired: Sequence[LatestReading],
+                  age_s: FloatArray) -> npt.NDArray[np.bool_]:
         """Which remembered points the new ``fired`` readings carve away from their echoes'
         arcs: inside a reading's carving cone, short of its range by ``clear_mm``, while other
         points of the same arc are not (the echo came from one of those); an arc that every
         such reading sees through is kept whole, as when it was made."""
         if self.config.carve_s <= 0.0 or not self._t.size:
             return np.zeros(self._t.shape[0], dtype=bool)
-        through = self._seen_through(self._xy, fired, self._carve_cos)
+        through = self._seen_through(self._xy, fired, self._carve_cos, age_s)
         if not through.any():
             return through
         _, arc_of = np.unique(self._arc, return_inverse=True)
@@ -258,16 +265,26 @@ class SonarMemory:
         return arc if through.all() else arc[~through]
 
     def _seen_through(self, xy: FloatArray, readings: Sequence[LatestReading],
-                      cone_cos: float | None = None) -> npt.NDArray[np.bool_]:
+                      cone_cos: float | None = None,
+                      age_s: FloatArray | None = None) -> npt.NDArray[np.bool_]:
         """Which points (N, 2) lie inside the cone (cosine of its half angle; default the
         clearing cone) of one of ``readings``, nearer its transducer than its range less
-        ``clear_mm``."""
+        ``clear_mm``. A reading with no echo sees nothing through within ``no_echo_keep_mm``
+        of its transducer among points at most ``no_echo_keep_s`` old (``age_s``, (N,); None:
+        all that young)."""
         cos_half = self._clear_cos if cone_cos is None else cone_cos
         if not xy.shape[0] or not readings:
             return np.zeros(xy.shape[0], dtype=bool)
+        cfg = self.config
         dist, inside = _in_cones(xy, readings, cos_half)
-        reach = np.array([f.range_mm for f in readings]) - self.config.clear_mm
-        through = (dist < reach) & inside
+        ranges = np.array([f.range_mm for f in readings])
+        through = (dist < ranges - cfg.clear_mm) & inside
+        if cfg.no_echo_keep_mm > 0.0:
+            # No echo may be a surface met at a grazing angle (specular loss), not free space.
+            young = (np.ones(xy.shape[0], dtype=bool) if age_s is None
+                     else age_s <= cfg.no_echo_keep_s)
+            kept = young[:, None] & (ranges >= self.max_range_mm) & (dist < cfg.no_echo_keep_mm)
+            through &= ~kept
         return np.asarray(np.logical_or.reduce(through, axis=1), dtype=bool)
 
     def _decay(self, t_s: float) -> None:

@@ -68,6 +68,24 @@ def test_a_longer_reading_through_a_point_clears_it() -> None:
     assert len(mem) == 0
 
 
+def test_no_echo_clears_nothing_near_its_transducer() -> None:
+    # A surface met at a grazing angle returns no echo (specular loss): a point 300 mm off is
+    # kept by a reading of nothing, cleared by one that echoed from behind it.
+    mem = _memory(clear_mm=150.0, no_echo_keep_mm=500.0)
+    mem.observe([(3, 300.0)], ORIGIN, 0.0)
+    mem.observe([(3, 5000.0)], ORIGIN, 0.1)
+    assert mem.points.tolist() == [pytest.approx(_hit(3, 300.0))]
+    mem.observe([(3, 4000.0)], ORIGIN, 0.2)
+    assert len(mem) == 0
+    # Beyond no_echo_keep_mm, older than no_echo_keep_s, or with no_echo_keep_mm 0, no echo
+    # clears as before.
+    for keep, first, later in ((500.0, 600.0, 0.1), (500.0, 300.0, 1.5), (0.0, 300.0, 0.1)):
+        plain = _memory(clear_mm=150.0, no_echo_keep_mm=keep, no_echo_keep_s=1.0)
+        plain.observe([(3, first)], ORIGIN, 0.0)
+        plain.observe([(3, 5000.0)], ORIGIN, later)
+        assert len(plain) == 0, (keep, first, later)
+
+
 def test_clearing_needs_the_beam_centre_over_the_point() -> None:
     mem = _memory(clear_cone_deg=15.0)
     mem.observe([(3, 800.0)], ORIGIN, 0.0)
@@ -245,6 +263,21 @@ def test_an_arc_that_a_reading_sees_through_everywhere_is_kept_whole() -> None:
     plain.observe([(3, 600.0)], ORIGIN, 0.0)
     plain.observe([(4, 5000.0)], ORIGIN, 0.1)
     assert len(plain) == len(arc)
+
+
+def test_no_echo_carves_nothing_near_its_transducer() -> None:
+    settings = dict(beam_deg=30.0, arc_step_mm=25.0, arc_points=11, carve_s=1.0,
+                    carve_cone_deg=30.0, clear_cone_deg=15.0)
+    near = _memory(no_echo_keep_mm=500.0, **settings)
+    near.observe([(3, 400.0)], ORIGIN, 0.0)
+    arc = near.points.copy()
+    near.observe([(4, 5000.0)], ORIGIN, 0.1)    # sonar 4 reads free beside the near arc
+    assert any(_in_cone(4, p, 30.0) for p in arc)
+    assert near.points.tolist() == [pytest.approx(p) for p in arc.tolist()]
+    carved = _memory(no_echo_keep_mm=0.0, **settings)
+    carved.observe([(3, 400.0)], ORIGIN, 0.0)
+    carved.observe([(4, 5000.0)], ORIGIN, 0.1)
+    assert 0 < len(carved) < len(arc)
 
 
 def test_the_same_readings_again_do_not_grow_the_memory() -> None:
