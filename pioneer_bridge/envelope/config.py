@@ -66,11 +66,13 @@ class EnvelopeConfig:
     #: long, then no echo clears it as any longer reading does.
     no_echo_keep_s: float = 1.0
     #: A new echo's arc leaves out the points that another sonar's reading of the last this
-    #: many seconds saw through (``clear_mm`` short of its range), and later readings carve
+    #: many seconds saw through (``carve_mm`` short of its range), and later readings carve
     #: it the same way: the echo came from elsewhere in the beam; 0: arcs are kept whole.
     carve_s: float = 1.0
     #: ... inside this cone (full angle, deg) of that reading.
     carve_cone_deg: float = 30.0
+    #: ... nearer its transducer than its range less this (mm).
+    carve_mm: float = 40.0
     #: Translational deceleration the robot brakes with (mm/s², SETA with a negative argument).
     decel_mm_s2: float = 300.0
     #: Rotational deceleration (deg/s², SETRA negative).
@@ -114,6 +116,7 @@ _RULES: dict[str, tuple[str, float, bool, float | None]] = {
     "no_echo_keep_s": ("number", 0.0, True, None),
     "carve_s": ("number", 0.0, True, None),
     "carve_cone_deg": ("number", 0.0, True, 180.0),
+    "carve_mm": ("number", 0.0, True, None),
     "decel_mm_s2": ("number", 0.0, False, None),
     "rot_decel_deg_s2": ("number", 0.0, False, None),
     "hold_s": ("number", 0.0, True, None),

@@ -54,6 +54,8 @@ _BETTER_THAN_STOP_MM = 1.0
 #: ... and how many of the best moving candidates are swept again, with the step divided by:
 _LEAST_UNSAFE_POOL = 3
 _LEAST_UNSAFE_REFINE = 20
+#: A candidate that fails only between the sweep's samples is swept again this much finer.
+_SLACK_REFINE = 5
 
 
 class VerdictKind(Enum):
@@ -220,12 +222,30 @@ def _check(cands: FloatArray, local: FloatArray, motion: Motion, body: Body,
     between = np.minimum.reduce(np.minimum(clear[:, :-1], clear[:, 1:])
                                 - sw.step_mm[:, :, None] / 2.0, axis=1)     # (C, N)
     close = start < config.margin_mm + slack[:, None]
-    ok = np.where(close, lowest >= start - _NO_NEARER_MM, between >= config.margin_mm)
+    no_nearer = lowest >= start - _NO_NEARER_MM
+    ok = np.where(close, no_nearer, between >= config.margin_mm)
     safe = np.logical_and.reduce(ok, axis=1)
-    worst = "" if safe[0] else _describe(local, start, lowest[0], between[0], close[0],
-                                         config.margin_mm)
-    return _Checked(safe, np.minimum.reduce(lowest, axis=1), np.minimum.reduce(between, axis=1),
-                    worst)
+    checked = _Checked(safe, np.minimum.reduce(lowest, axis=1),
+                       np.minimum.reduce(between, axis=1),
+                       "" if safe[0] else _describe(local, start, lowest[0], between[0], close[0],
+                                                    config.margin_mm))
+    if refine != 1:
+        return checked
+    # A candidate whose samples all keep the margin (or, from a point already within it, come
+    # no nearer) fails only on the slack between them, up to half a step (12.5 mm of a 25 mm
+    # step), by which a point within the margin plus that slack counts as close: a finer sweep
+    # of it decides.
+    within = start < config.margin_mm
+    doubtful = ~safe & np.logical_and.reduce(
+        np.where(within, no_nearer, lowest >= config.margin_mm), axis=1)
+    if not doubtful.any():
+        return checked
+    closer = _check(cands[doubtful], local, motion, body, config, _SLACK_REFINE)
+    safe, clearance, bound = checked.safe.copy(), checked.clearance.copy(), checked.bound.copy()
+    safe[doubtful], clearance[doubtful], bound[doubtful] = (closer.safe, closer.clearance,
+                                                            closer.bound)
+    worst = checked.worst if not doubtful[0] else closer.worst
+    return _Checked(safe, clearance, bound, worst)
 
 
 def _least_unsafe(tried: list[tuple[_Candidate, float]], v: float, w: float, local: FloatArray,

@@ -23,15 +23,18 @@ corner at 83 mm, ``random-1-117``).
 
 Carving. Each arc remembers which echo it came from. The echo came from some point of the arc,
 not from all of them: a point of it that another sonar's reading saw through (inside that
-reading's ``carve_cone_deg``, nearer the transducer than its range less ``clear_mm``) is left
+reading's ``carve_cone_deg``, nearer the transducer than its range less ``carve_mm``) is left
 out, when the arc is made (readings of the last ``carve_s``) and whenever a later reading sees
 through part of it. An arc is never emptied this way: if every point of it is seen through, it
 is kept whole (the readings disagree; the memory keeps the echo).
 
 Known obstacles. With the world's known map (`pioneer_bridge.envelope.knownmap`), an echo the
 map explains (a ray of the arc meets a known surface at the echo's range, within
-``known_echo_mm``) keeps only the arc points on such rays: a known obstacle is remembered where
-it is, and its edges are not smeared across a passage beside it. Other echoes keep the whole arc.
+``known_echo_mm``) keeps only the arc points on such rays, each placed where its ray meets the
+known surface (all moved nearer by as much as the echo is nearer than the surface's nearest
+ray, never farther): a known obstacle is remembered where it is, and neither its edges nor the
+arc's bulge in front of a round one reach into a passage beside it. Other echoes keep the whole
+arc.
 
 Clearing ("seen through"). A newer reading, hit or not, clears every remembered point inside the
 central ``clear_cone_deg`` of its beam that lies nearer the transducer than the reading minus
@@ -183,14 +186,17 @@ class SonarMemory:
             heading = pose.th_rad + math.radians(m.th_deg)
             hit = r < self.max_range_mm and r <= self.config.hit_range_mm
             angles = self._arc_angles(heading, r) if hit else np.zeros(0)
-            on_map = (self.known.surface_rays(ox, oy, angles, r) if self.known is not None
-                      else np.zeros(angles.shape[0], dtype=bool))
-            explained = bool(on_map.any())
-            if explained:  # the arc where the known surface is, not across the whole beam
-                angles = angles[on_map]
+            radii = np.full(angles.shape[0], r)
+            explained = False
+            if self.known is not None and hit:
+                surface = self.known.ranges_mm(ox, oy, angles)
+                on_map = np.abs(surface - r) <= self.known.tolerance_mm
+                explained = bool(on_map.any())
+                if explained:
+                    angles, radii = angles[on_map], self._on_surface(surface[on_map], r)
             if hit:
-                arcs.append((i, np.column_stack((ox + r * np.cos(angles),
-                                                 oy + r * np.sin(angles)))))
+                arcs.append((i, np.column_stack((ox + radii * np.cos(angles),
+                                                 oy + radii * np.sin(angles)))))
             reading = LatestReading(i, r, float(t_s), ox, oy, heading, m.th_deg,
                                     ox + r * math.cos(heading), oy + r * math.sin(heading),
                                     explained)
@@ -211,15 +217,22 @@ class SonarMemory:
         self._arcs_made += len(carved)
         self._arc = np.concatenate((self._arc[keep], ids))
 
+    @staticmethod
+    def _on_surface(surface_mm: FloatArray, range_mm: float) -> FloatArray:
+        """Where an explained echo's points go along their rays: on the known surface
+        (``surface_mm``, the map's range along each), all moved nearer by as much as the echo
+        is nearer than the map's nearest (odometry drift), never farther."""
+        return surface_mm + min(0.0, range_mm - float(surface_mm.min()))
+
     def _narrowed(self, fired: Sequence[LatestReading],
                   age_s: FloatArray) -> npt.NDArray[np.bool_]:
         """Which remembered points the new ``fired`` readings carve away from their echoes'
-        arcs: inside a reading's carving cone, short of its range by ``clear_mm``, while other
+        arcs: inside a reading's carving cone, short of its range by ``carve_mm``, while other
         points of the same arc are not (the echo came from one of those); an arc that every
         such reading sees through is kept whole, as when it was made."""
         if self.config.carve_s <= 0.0 or not self._t.size:
             return np.zeros(self._t.shape[0], dtype=bool)
-        through = self._seen_through(self._xy, fired, self._carve_cos, age_s)
+        through = self._seen_through(self._xy, fired, True, age_s)
         if not through.any():
             return through
         _, arc_of = np.unique(self._arc, return_inverse=True)
@@ -261,24 +274,23 @@ class SonarMemory:
                   if r is not None and r.index != index and t_s - r.t_s <= self.config.carve_s]
         if not others:
             return arc
-        through = self._seen_through(arc, others, self._carve_cos)
+        through = self._seen_through(arc, others, True)
         return arc if through.all() else arc[~through]
 
     def _seen_through(self, xy: FloatArray, readings: Sequence[LatestReading],
-                      cone_cos: float | None = None,
+                      carving: bool = False,
                       age_s: FloatArray | None = None) -> npt.NDArray[np.bool_]:
-        """Which points (N, 2) lie inside the cone (cosine of its half angle; default the
-        clearing cone) of one of ``readings``, nearer its transducer than its range less
-        ``clear_mm``. A reading with no echo sees nothing through within ``no_echo_keep_mm``
+        """Which points (N, 2) lie inside the clearing cone (``carving``: the carving cone) of
+        one of ``readings``, nearer its transducer than its range less ``clear_mm`` (carving:
+        ``carve_mm``). A reading with no echo sees nothing through within ``no_echo_keep_mm``
         of its transducer among points at most ``no_echo_keep_s`` old (``age_s``, (N,); None:
         all that young)."""
-        cos_half = self._clear_cos if cone_cos is None else cone_cos
         if not xy.shape[0] or not readings:
             return np.zeros(xy.shape[0], dtype=bool)
         cfg = self.config
-        dist, inside = _in_cones(xy, readings, cos_half)
+        dist, inside = _in_cones(xy, readings, self._carve_cos if carving else self._clear_cos)
         ranges = np.array([f.range_mm for f in readings])
-        through = (dist < ranges - cfg.clear_mm) & inside
+        through = (dist < ranges - (cfg.carve_mm if carving else cfg.clear_mm)) & inside
         if cfg.no_echo_keep_mm > 0.0:
             # No echo may be a surface met at a grazing angle (specular loss), not free space.
             young = (np.ones(xy.shape[0], dtype=bool) if age_s is None

@@ -122,3 +122,33 @@ def test_an_arc_wholly_seen_through_is_kept_whole() -> None:
     whole = _memory(beam_deg=10.0, carve_s=0.0)
     whole.observe([(3, 400.0)], ORIGIN, 0.1)
     assert mem.points.tolist() == whole.points.tolist()
+
+
+def test_an_explained_arc_lies_on_the_known_surface_not_in_front_of_it() -> None:
+    # A known pillar straight ahead of sonar 3, its surface 450 mm away on the axis. The plain
+    # arc at 450 mm across the beam lies in front of the round surface off the axis (the free
+    # side, where the limiter would keep its margin from nothing); explained, it lies on it.
+    m = P2DE.sonar_poses[3]
+    axis = math.radians(m.th_deg)
+    pillar = Circle(m.x_mm + 600.0 * math.cos(axis), m.y_mm + 600.0 * math.sin(axis), 150.0)
+
+    def off_surface(mem: SonarMemory) -> np.ndarray:
+        return np.hypot(mem.points[:, 0] - pillar.x_mm, mem.points[:, 1] - pillar.y_mm) - 150.0
+
+    plain = _memory(beam_deg=30.0)
+    plain.observe([(3, 450.0)], ORIGIN, 0.0)
+    assert off_surface(plain).max() > 20.0
+    mem = _memory(KnownMap([pillar], tolerance_mm=80.0), beam_deg=30.0)
+    mem.observe([(3, 450.0)], ORIGIN, 0.0)
+    assert len(mem) > 1 and np.abs(off_surface(mem)).max() < 1e-6
+    # An echo 20 mm nearer than the map (drift): the same rays, each point 20 mm nearer along
+    # its ray; an echo farther than the map moves nothing farther.
+    nearer = _memory(KnownMap([pillar], tolerance_mm=80.0), beam_deg=30.0)
+    nearer.observe([(3, 430.0)], ORIGIN, 0.0)
+    reach = np.hypot(nearer.points[:, 0] - m.x_mm, nearer.points[:, 1] - m.y_mm)
+    mapped = KnownMap([pillar], 80.0).ranges_mm(
+        m.x_mm, m.y_mm, np.arctan2(nearer.points[:, 1] - m.y_mm, nearer.points[:, 0] - m.x_mm))
+    assert reach == pytest.approx(mapped - 20.0)
+    farther = _memory(KnownMap([pillar], tolerance_mm=80.0), beam_deg=30.0)
+    farther.observe([(3, 470.0)], ORIGIN, 0.0)
+    assert np.abs(off_surface(farther)).max() < 1e-6

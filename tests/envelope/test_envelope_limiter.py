@@ -280,3 +280,30 @@ def test_a_move_is_sent_instead_of_the_stop_only_if_it_surely_keeps_more() -> No
     verdict = _limit(-150.0, 0.0, point, wm=95.0, age=0.25, latency=0.0)
     assert verdict.kind is VerdictKind.STOPPED and "in flight" in verdict.reason
     assert verdict.clearance_mm == pytest.approx(stop, abs=1.0)
+
+
+@pytest.mark.parametrize("off_side_mm", [105.0, 108.0, 111.0])
+def test_a_pass_that_keeps_the_margin_between_samples_is_not_slowed(off_side_mm: float) -> None:
+    # Driving straight past a point a few mm beyond the margin from the side: the 25 mm samples
+    # bound the clearance between them up to 12.5 mm low, and a finer sweep shows the pass
+    # keeps the margin; the brute force agrees.
+    point = (400.0, -(BODY.width_mm / 2.0 + off_side_mm))
+    s = _scenario(vm=300.0)
+    assert MARGIN < sweep_clearance(s, 300.0, 0.0, [point]) < MARGIN + 12.5
+    verdict = _limit(300.0, 0.0, [point], vm=300.0)
+    assert verdict.kind is VerdictKind.NONE, verdict.reason
+    assert (verdict.v_mm_s, verdict.w_deg_s) == (300.0, 0.0)
+    coarse = replace(CFG, sweep_step_mm=CFG.sweep_step_mm * 5)  # slack 62.5 mm: refined 12.5
+    assert _limit(300.0, 0.0, [point], vm=300.0, config=coarse).kind is not VerdictKind.NONE
+
+
+def test_a_point_just_beyond_the_margin_may_be_passed_closer_than_it_is_now() -> None:
+    # 112 mm off the front corner now and 106 mm from the side as the robot passes: within
+    # the margin plus the coarse slack, so the samples alone would forbid any approach.
+    point = (BODY.front_mm + 35.0, -(BODY.width_mm / 2.0 + 106.0))
+    s = _scenario(vm=200.0)
+    start = clearance(s, 0.0, 0.0, 0.0, np.array([point]))
+    assert MARGIN < start < MARGIN + 12.5
+    assert MARGIN < sweep_clearance(s, 200.0, 0.0, [point]) < start
+    verdict = _limit(200.0, 0.0, [point], vm=200.0)
+    assert verdict.kind is VerdictKind.NONE, verdict.reason

@@ -265,6 +265,22 @@ def test_an_arc_that_a_reading_sees_through_everywhere_is_kept_whole() -> None:
     assert len(plain) == len(arc)
 
 
+def test_a_reading_carves_what_lies_more_than_carve_mm_short_of_it() -> None:
+    # Sonar 3's arc at 600 mm; then sonar 4 (10° right) echoes at 680 mm: the part of the arc
+    # in sonar 4's beam is 70-80 mm short of that echo, carved with carve_mm 40, not with 150.
+    settings = dict(beam_deg=30.0, arc_step_mm=25.0, arc_points=11, carve_s=1.0,
+                    carve_cone_deg=30.0, clear_cone_deg=15.0, merge_mm=0.0)
+    kept = {}
+    for carve_mm in (40.0, 150.0):
+        mem = _memory(carve_mm=carve_mm, **settings)
+        mem.observe([(3, 600.0)], ORIGIN, 0.0)
+        arc = mem.points.copy()
+        mem.observe([(4, 680.0)], ORIGIN, 0.1)
+        kept[carve_mm] = sum(any(np.allclose(p, q) for q in mem.points) for p in arc)
+    assert any(_in_cone(4, p, 30.0) for p in arc)
+    assert kept[150.0] == len(arc) > kept[40.0] > 0
+
+
 def test_no_echo_carves_nothing_near_its_transducer() -> None:
     settings = dict(beam_deg=30.0, arc_step_mm=25.0, arc_points=11, carve_s=1.0,
                     carve_cone_deg=30.0, clear_cone_deg=15.0)
