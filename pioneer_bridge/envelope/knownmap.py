@@ -16,7 +16,8 @@ angle): neither is explained. A reading with no echo explains itself (nothing th
 What uses it:
 
 - the sonar memory keeps, of an explained echo's arc, only the points whose rays meet the known
-  surface at r +- ``tolerance_mm``: the surface where it is, not smeared across the beam;
+  surface at r +- ``tolerance_mm``, each placed where its ray meets that surface (`ranges_mm`):
+  the surface where it is, not smeared across the beam nor bulging in front of a round one;
 - the navigator may leave explained readings out of the track/avoid switch and of the avoidance
   inputs (the controller's ``[supervisor] known_map``): the reference already keeps clear of
   those obstacles, and the envelope still guards the body against them.
