@@ -16,7 +16,7 @@ angle): neither is explained. A reading with no echo explains itself (nothing th
 What uses it:
 
 - the sonar memory keeps, of an explained echo's arc, only the points whose rays meet the known
-  surface at r +- ``tolerance_mm``, each placed where its ray meets that surface (`ranges_mm`):
+  surface at r +- ``tolerance_mm``, each placed where its ray meets that surface (`place_echo`):
   the surface where it is, not smeared across the beam nor bulging in front of a round one;
 - the navigator may leave explained readings out of the track/avoid switch and of the avoidance
   inputs (the controller's ``[supervisor] known_map``): the reference already keeps clear of
@@ -64,8 +64,15 @@ class KnownMap:
                                           np.asarray(angles_rad, dtype=float))
         return rng
 
-    def surface_rays(self, ox_mm: float, oy_mm: float, angles_rad: FloatArray,
-                     range_mm: float) -> BoolArray:
-        """Which of the rays meet a known boundary at ``range_mm`` +- the tolerance."""
+    def place_echo(self, ox_mm: float, oy_mm: float, angles_rad: FloatArray,
+                   range_mm: float) -> tuple[BoolArray, FloatArray]:
+        """Which of the rays meet a known boundary at ``range_mm`` +- the tolerance, and how far
+        along each of those the echo's point goes: on the known surface, all moved nearer by as
+        much as the echo is nearer than the surface's nearest such ray (odometry drift), never
+        farther."""
         hits = self.ranges_mm(ox_mm, oy_mm, angles_rad)
-        return np.abs(hits - float(range_mm)) <= self.tolerance_mm
+        on = np.abs(hits - float(range_mm)) <= self.tolerance_mm
+        surface = hits[on]
+        if not surface.shape[0]:
+            return on, surface
+        return on, surface + min(0.0, float(range_mm) - float(surface.min()))

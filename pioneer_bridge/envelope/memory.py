@@ -189,11 +189,10 @@ class SonarMemory:
             radii = np.full(angles.shape[0], r)
             explained = False
             if self.known is not None and hit:
-                surface = self.known.ranges_mm(ox, oy, angles)
-                on_map = np.abs(surface - r) <= self.known.tolerance_mm
+                on_map, on_surface = self.known.place_echo(ox, oy, angles, r)
                 explained = bool(on_map.any())
                 if explained:
-                    angles, radii = angles[on_map], self._on_surface(surface[on_map], r)
+                    angles, radii = angles[on_map], on_surface
             if hit:
                 arcs.append((i, np.column_stack((ox + radii * np.cos(angles),
                                                  oy + radii * np.sin(angles)))))
@@ -216,13 +215,6 @@ class SonarMemory:
                                           [len(arc) for _, arc in carved])
         self._arcs_made += len(carved)
         self._arc = np.concatenate((self._arc[keep], ids))
-
-    @staticmethod
-    def _on_surface(surface_mm: FloatArray, range_mm: float) -> FloatArray:
-        """Where an explained echo's points go along their rays: on the known surface
-        (``surface_mm``, the map's range along each), all moved nearer by as much as the echo
-        is nearer than the map's nearest (odometry drift), never farther."""
-        return surface_mm + min(0.0, range_mm - float(surface_mm.min()))
 
     def _narrowed(self, fired: Sequence[LatestReading],
                   age_s: FloatArray) -> npt.NDArray[np.bool_]:

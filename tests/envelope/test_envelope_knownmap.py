@@ -34,9 +34,15 @@ def test_rays_meet_the_known_surface_at_its_range() -> None:
     angles = np.radians([0.0, 5.0, 30.0])
     assert known.ranges_mm(0.0, 0.0, angles)[0] == pytest.approx(800.0)
     assert math.isinf(known.ranges_mm(0.0, 0.0, angles)[2])  # misses the circle
-    assert known.surface_rays(0.0, 0.0, angles, 830.0).tolist() == [True, True, False]
-    assert known.surface_rays(0.0, 0.0, angles, 600.0).tolist() == [False, False, False]
-    assert known.surface_rays(0.0, 0.0, angles, 1000.0).tolist() == [False, False, False]
+    on, radii = known.place_echo(0.0, 0.0, angles, 830.0)
+    assert on.tolist() == [True, True, False]
+    assert radii.tolist() == pytest.approx(known.ranges_mm(0.0, 0.0, angles[:2]).tolist())
+    on, radii = known.place_echo(0.0, 0.0, angles, 780.0)   # 20 mm nearer than the map
+    assert on.tolist() == [True, True, False]
+    assert radii.tolist() == pytest.approx((known.ranges_mm(0.0, 0.0, angles[:2]) - 20.0).tolist())
+    for far_off in (600.0, 1000.0):
+        on, radii = known.place_echo(0.0, 0.0, angles, far_off)
+        assert on.tolist() == [False, False, False] and radii.shape == (0,)
 
 
 def test_an_empty_map_meets_nothing_and_a_bad_tolerance_is_refused() -> None:
