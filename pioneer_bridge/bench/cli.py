@@ -12,6 +12,7 @@ import argparse
 import dataclasses
 import sys
 import time
+import tomllib
 from collections import Counter
 from pathlib import Path
 
@@ -34,6 +35,7 @@ from pioneer_bridge.bench.suites import (
     stress_suite,
     user_suite,
 )
+from pioneer_bridge.envelope import EnvelopeConfig, format_envelope, parse_envelope
 
 
 def _worlds(args: argparse.Namespace) -> list[str]:
@@ -78,6 +80,31 @@ def link_model(args: argparse.Namespace) -> LinkModel:
     return link
 
 
+def envelope_config(args: argparse.Namespace) -> EnvelopeConfig:
+    """The envelope every run uses: the daemon's defaults, off with ``--no-envelope``, or the
+    ``[envelope]`` table of the ``--envelope`` file (the daemon's configuration format)."""
+    path = getattr(args, "envelope", None)
+    if path is None:
+        return EnvelopeConfig(enabled=not args.no_envelope)
+    if args.no_envelope:
+        raise ValueError("--envelope and --no-envelope: give one of them")
+    file = Path(path)
+    try:
+        data = tomllib.loads(file.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ValueError(f"--envelope {file}: cannot read it ({exc.strerror})") from exc
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"--envelope {file}: not a TOML file ({exc})") from exc
+    others = sorted(key for key in data if key != "envelope")
+    if others:
+        raise ValueError(f"--envelope {file}: bench reads only an [envelope] table, found "
+                         f"{', '.join(others)}")
+    table = data.get("envelope")
+    if not isinstance(table, dict):
+        raise ValueError(f"--envelope {file}: no [envelope] table")
+    return parse_envelope(table, str(file))
+
+
 def main(args: argparse.Namespace) -> int:
     """Run the benchmark (see the module docstring for exit codes)."""
     out_dir = Path(args.out)
@@ -89,6 +116,7 @@ def main(args: argparse.Namespace) -> int:
     try:
         controllers = parse_controllers(args.controllers)
         link = link_model(args)
+        envelope = envelope_config(args)
         out_dir.mkdir(parents=True, exist_ok=True)
         scenarios = choose_scenarios(args, out_dir)
     except (ValueError, FileNotFoundError) as exc:
@@ -103,7 +131,7 @@ def main(args: argparse.Namespace) -> int:
         from pioneer_bridge.bench.hil import run_hil
 
         results = run_hil(scenarios, controllers, out_dir, speed=args.speed, plot=args.plots,
-                          fault=args.faults, envelope=not args.no_envelope)
+                          fault=args.faults, envelope=envelope)
     else:
         jobs = [
             Job(
@@ -116,7 +144,7 @@ def main(args: argparse.Namespace) -> int:
                 plot=args.plots,
                 sonar_cones=args.sonar_cones,
                 link=link,
-                envelope=not args.no_envelope,
+                envelope=envelope,
             )
             for i, sc in enumerate(scenarios)
             for j, name in enumerate(controllers)
@@ -130,6 +158,9 @@ def main(args: argparse.Namespace) -> int:
             print(f"pioneer-bridge bench: {exc}", file=sys.stderr)
             return 2
     wall = time.perf_counter() - t0
+    if envelope != EnvelopeConfig():
+        settings = format_envelope(envelope).splitlines()[1:]
+        print(f"envelope settings: {', '.join(settings)}")
     return report(results, out_dir, wall, args)
 
 

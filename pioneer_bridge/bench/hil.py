@@ -51,9 +51,12 @@ from pioneer_bridge.bench.metrics import RunTrace, compute_metrics
 from pioneer_bridge.bench.pool import Progress
 from pioneer_bridge.bench.runner import CYCLE_S, reference_array, time_limit_for
 from pioneer_bridge.bench.suites import Scenario
+from pioneer_bridge.envelope import EnvelopeConfig, format_envelope
 from pioneer_bridge.processes import start_bridge, start_sim, stop_process
 from sim.world import load_world
 
+#: The envelope the daemon runs with when its configuration file has no [envelope] table.
+DAEMON_ENVELOPE = EnvelopeConfig()
 
 class HilError(RuntimeError):
     """A HIL run could not be carried out (names the process and what it said)."""
@@ -70,6 +73,13 @@ class HilRun:
     wall_s: float
 
 
+def daemon_config(envelope: EnvelopeConfig) -> str:
+    """The daemon's configuration file for a run: its defaults, whatever the machine has
+    installed, but for the envelope bench was given."""
+    header = "# pioneer-bridge bench --hil: daemon defaults\n"
+    return header + ("" if envelope == DAEMON_ENVELOPE else format_envelope(envelope))
+
+
 def run_processes(
     world_path: Path,
     config_name: str,
@@ -77,7 +87,7 @@ def run_processes(
     speed: float,
     limit_s: float,
     fault: str = "",
-    envelope: bool = True,
+    envelope: EnvelopeConfig = DAEMON_ENVELOPE,
 ) -> HilRun:
     """Start the emulator and the daemon, wait for the daemon to finish, collect the logs."""
     truth = out_stem.with_suffix(".truth.mcap")
@@ -87,11 +97,8 @@ def run_processes(
         sim = start_sim(world_path, speed=speed, truth_log=truth, fault=fault,
                         stderr_path=Path(tmp) / "sim.log")
         try:
-            # An empty configuration: the daemon's defaults, whatever the machine has installed.
             config = Path(tmp) / "bench-config.toml"
-            config.write_text("# pioneer-bridge bench --hil: daemon defaults\n"
-                              + ("" if envelope else "[envelope]\nenabled = false\n"),
-                              encoding="utf-8")
+            config.write_text(daemon_config(envelope), encoding="utf-8")
             err_path = Path(tmp) / "daemon.log"
             daemon = start_bridge(
                 ["run", "--config", str(config), "--connect", sim.url, "--world",
@@ -173,7 +180,7 @@ def run_hil_one(
     plot: str,
     index: int,
     fault: str = "",
-    envelope: bool = True,
+    envelope: EnvelopeConfig = DAEMON_ENVELOPE,
 ) -> JobResult:
     """One scenario with one fuzzy controller through real bytes."""
     t0 = time.perf_counter()
@@ -235,7 +242,7 @@ def run_hil(
     speed: float = 20.0,
     plot: str = "all",
     fault: str = "",
-    envelope: bool = True,
+    envelope: EnvelopeConfig = DAEMON_ENVELOPE,
 ) -> list[JobResult]:
     """Every scenario with every fuzzy controller, one HIL run at a time."""
     fuzzy = [c for c in controllers if c != "pure-pursuit"]

@@ -55,7 +55,7 @@ class Job:
     seed: int = 0
     sonar_cones: bool = False
     link: LinkModel = LinkModel()
-    envelope: bool = True  # the safety envelope on (the daemon's default) or off
+    envelope: EnvelopeConfig = EnvelopeConfig()  # the daemon's defaults unless bench is told
 
 
 @dataclass(frozen=True, slots=True)
@@ -125,7 +125,7 @@ def _episode(job: Job) -> Episode:
         seed=job.seed,
         record_cycles=True,  # the envelope's interventions are counted from them
         link=job.link,
-        envelope=EnvelopeConfig(enabled=job.envelope),
+        envelope=job.envelope,
     )
     return Episode(world, navigator, trajectory, options)
 

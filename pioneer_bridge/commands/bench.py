@@ -72,6 +72,14 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "is on)",
     )
     parser.add_argument(
+        "--envelope",
+        default=None,
+        metavar="FILE",
+        help="a TOML file whose [envelope] table (the daemon's configuration format, "
+        "docs/envelope.md) sets the safety envelope for every run; keys it leaves out keep "
+        "their defaults",
+    )
+    parser.add_argument(
         "--hil",
         action="store_true",
         help="hardware in the loop: run pioneer-sim and pioneer-bridge run over TCP",

@@ -19,7 +19,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any
 
-__all__ = ["EnvelopeConfig", "parse_envelope"]
+__all__ = ["EnvelopeConfig", "format_envelope", "parse_envelope"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -146,6 +146,19 @@ def _problem(key: str, value: Any) -> str | None:
     if high is not None and value > high:
         return f"must be <= {high:g}, got {value!r}"
     return None
+
+
+def format_envelope(config: EnvelopeConfig) -> str:
+    """The ``[envelope]`` TOML table that `parse_envelope` reads back as ``config``: the
+    header and one line per key that differs from the default."""
+    default = EnvelopeConfig()
+    lines = ["[envelope]"]
+    for f in fields(EnvelopeConfig):
+        value = getattr(config, f.name)
+        if value != getattr(default, f.name):
+            text = ("true" if value else "false") if isinstance(value, bool) else repr(value)
+            lines.append(f"{f.name} = {text}")
+    return "\n".join(lines) + "\n"
 
 
 def parse_envelope(table: Mapping[str, Any], where: str) -> EnvelopeConfig:

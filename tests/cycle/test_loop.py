@@ -356,14 +356,14 @@ def test_over_a_lossy_link_the_envelope_checks_each_command_until_the_next_sip()
             holds.append(kwargs.get("hold_s"))
             return super().limit(*args, **kwargs)
 
-    def run(lost: set[int]) -> float | None:
+    def run(lost: set[int], host_period_s: float = 0.1) -> float | None:
         loop = ControlLoop(P2DE, start=ORIGIN, limits=Limits(), safety_cfg=Safety(),
                            navigator=Scripted(Out(300.0, 0.0)), trajectory_len=11,
                            envelope=Spy(P2DE))
         ring = tuple(SonarReading(i, 4000) for i in range(8))
         for k in range(200):
             if k not in lost:
-                loop.on_sip(Sip(flags=MOTORS_ON, sonar=ring), k * 0.1)
+                loop.on_sip(Sip(flags=MOTORS_ON, sonar=ring), k * host_period_s)
         return holds[-1]
 
     assert run(set()) == pytest.approx(0.1)  # a clean link: one SIP period
@@ -372,6 +372,11 @@ def test_over_a_lossy_link_the_envelope_checks_each_command_until_the_next_sip()
     assert run({k for k in range(20, 200) if k % 3 == 0}) == pytest.approx(0.3)
     rng = np.random.default_rng(2)
     assert run({k for k in range(20, 200) if rng.random() < 0.45}) == pytest.approx(0.3)
+    # Against an emulator at 10x (a SIP every 10 ms of host time) the stale-SIP stop waits
+    # its 100 ms host floor, 1 s of robot time: a command may stay in force that long.
+    many_lost = {k for k in range(20, 200) if rng.random() < 0.8}  # 14 periods at 80 %
+    assert run(many_lost, host_period_s=0.01) == pytest.approx(1.0)
+    assert run(set(), host_period_s=0.01) == pytest.approx(0.1)
 
 
 def test_the_navigator_is_told_which_readings_the_known_map_explains() -> None:

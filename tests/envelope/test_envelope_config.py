@@ -9,7 +9,7 @@ from typing import Any
 import pytest
 
 from pioneer_bridge.config import Limits
-from pioneer_bridge.envelope import EnvelopeConfig, parse_envelope
+from pioneer_bridge.envelope import EnvelopeConfig, format_envelope, parse_envelope
 
 
 def test_the_decelerations_default_to_the_daemons_limits() -> None:
@@ -30,6 +30,15 @@ def test_a_toml_table_round_trips() -> None:
     assert cfg == EnvelopeConfig(enabled=False, margin_mm=150.0, memory_s=4.5, memory_points=200)
     assert isinstance(cfg.margin_mm, float)
     assert parse_envelope({}, "robot.toml") == EnvelopeConfig()
+
+
+def test_format_envelope_writes_the_table_parse_envelope_reads_back() -> None:
+    cfg = EnvelopeConfig(enabled=False, margin_mm=112.5, memory_points=300, carve_mm=25.0)
+    text = format_envelope(cfg)
+    assert text.splitlines() == ["[envelope]", "enabled = false", "margin_mm = 112.5",
+                                 "memory_points = 300", "carve_mm = 25.0"]
+    assert parse_envelope(tomllib.loads(text)["envelope"], "x.toml") == cfg
+    assert format_envelope(EnvelopeConfig()) == "[envelope]\n"  # the defaults: no key
 
 
 @pytest.mark.parametrize(("key", "value", "problem"), [

@@ -1,0 +1,111 @@
+"""`bench --envelope FILE`: the file's [envelope] table reaches every run, in-process and in
+the daemon's configuration for --hil; a bad file is refused with its name and what is wrong."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from pioneer_bridge.bench.hil import daemon_config
+from pioneer_bridge.commands import bench
+from pioneer_bridge.config import parse_config
+from pioneer_bridge.envelope import EnvelopeConfig
+
+LINE_WITH_BOX = """
+[robot]
+model = "p2de"
+start = [0.0, 0.0, 0.0]
+
+[path]
+kind = "line"
+from = [0.0, 0.0]
+to = [3000.0, 0.0]
+
+[[obstacles]]
+kind = "box"
+min = [1400.0, -150.0]
+max = [1700.0, 150.0]
+known = false
+"""
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="pioneer-bridge")
+    bench.add_parser(parser.add_subparsers(dest="verb", required=True))
+    return bench.run(parser.parse_args(argv))
+
+
+def _run(tmp_path: Path, name: str, *extra: str) -> tuple[dict[str, Any], dict[str, Any]]:
+    world = tmp_path / "line-box.toml"
+    world.write_text(LINE_WITH_BOX)
+    out = tmp_path / name
+    argv = ["bench", "--world", str(world), "--controllers", "default", "--plots", "none",
+            "--no-logs", "--out", str(out), *extra]
+    assert main(argv) == 0
+    row = json.loads((out / "results.json").read_text())[0]
+    details = json.loads((out / "details.json").read_text())[0]
+    return row, details
+
+
+def _file(tmp_path: Path, text: str) -> str:
+    path = tmp_path / "envelope.toml"
+    path.write_text(text)
+    return str(path)
+
+
+def test_the_files_envelope_is_the_one_every_run_uses(tmp_path: Path) -> None:
+    default, default_details = _run(tmp_path, "default")
+    assert default_details["envelope_interventions"] > 0  # the box is in the way
+    off, off_details = _run(tmp_path, "off", "--envelope",
+                            _file(tmp_path, "[envelope]\nenabled = false\n"))
+    assert off_details["envelope_interventions"] == 0
+    no_envelope, _ = _run(tmp_path, "no-envelope", "--no-envelope")
+    assert off == no_envelope
+    # A margin of 250 mm: the body keeps it from the box all the way past it.
+    wide, _ = _run(tmp_path, "wide", "--envelope",
+                   _file(tmp_path, "[envelope]\nmargin_mm = 250\n"))
+    assert default["min_clearance_mm"] < 250.0 <= wide["min_clearance_mm"]
+
+
+@pytest.mark.parametrize(("text", "problem"), [
+    ("[envelope]\nmargin = 50\n", "[envelope] margin: unknown key"),
+    ("[envelope]\nmargin_mm = -5\n", "[envelope] margin_mm: must be >= 0, got -5"),
+    ("[envelope]\nmargin_mm = 120\n[link]\nurl = \"x\"\n",
+     "bench reads only an [envelope] table, found link"),
+    ("# nothing\n", "no [envelope] table"),
+    ("[envelope\n", "not a TOML file"),
+])
+def test_a_bad_envelope_file_is_refused_with_its_name_and_the_problem(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, problem: str
+) -> None:
+    path = _file(tmp_path, text)
+    assert main(["bench", "--envelope", path, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert path in err and problem in err
+    assert not (tmp_path / "o" / "results.json").exists()
+
+
+def test_a_missing_file_and_both_switches_are_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    missing = str(tmp_path / "absent.toml")
+    assert main(["bench", "--envelope", missing, "--out", str(tmp_path / "o")]) == 2
+    assert f"--envelope {missing}: cannot read it" in capsys.readouterr().err
+    path = _file(tmp_path, "[envelope]\nmargin_mm = 120\n")
+    assert main(["bench", "--envelope", path, "--no-envelope", "--out",
+                 str(tmp_path / "o")]) == 2
+    assert "--envelope and --no-envelope" in capsys.readouterr().err
+
+
+def test_the_hil_daemon_is_configured_with_the_same_envelope(tmp_path: Path) -> None:
+    for envelope in (EnvelopeConfig(), EnvelopeConfig(enabled=False),
+                     EnvelopeConfig(margin_mm=120.0, carve_mm=25.0, memory_points=300)):
+        text = daemon_config(envelope)
+        parsed = parse_config(tomllib.loads(text), tmp_path / "bench-config.toml")
+        assert parsed.envelope == envelope
+    assert "[envelope]" not in daemon_config(EnvelopeConfig())  # the defaults: nothing set
