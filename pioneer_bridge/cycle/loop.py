@@ -457,9 +457,10 @@ class ControlLoop:
             in_flight = converging_speeds(v_meas, w_meas, self._last_sent, self.limits,
                                           age_s + latency_s)
         # Until the next SIP that arrives, but the stale-SIP stop ends it in any case. That
-        # stop waits `sip_stale_host_s` of host time, which against a fast emulator is more
-        # robot time than ``sip_stale_s`` (at 10x its 100 ms floor is 1 s of the robot's).
-        hold_s = min(self.clock.sip_wait_s(), self.sip_stale_host_s * self.clock.rate)
+        # stop waits ``sip_stale_s``, or `sip_stale_host_s` of host time when that is more
+        # robot time: against a fast emulator (at 10x its 100 ms floor is 1 s of the robot's).
+        stop_wait_s = max(self.safety_cfg.sip_stale_s, self.sip_stale_host_s * self.clock.rate)
+        hold_s = min(self.clock.sip_wait_s(), stop_wait_s)
         return self.envelope.limit(v, w, pose=self.pose, v_meas_mm_s=v_meas,
                                    w_meas_deg_s=w_meas, age_s=age_s, latency_s=latency_s,
                                    in_flight=in_flight, hold_s=hold_s)
