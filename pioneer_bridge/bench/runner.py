@@ -12,7 +12,8 @@ daemon's default limits and safety settings; between them, a `LinkModel` stands 
    emits take effect then (on the emulator's 10 ms physics grid), so the robot keeps driving on
    the previous command for that long, as it does over a real link;
 3. when SIPs are lost, the cycle's quiet timer (`ControlLoop.on_quiet`) stops the robot as the
-   daemon's reader does;
+   daemon's reader does: at the moment the last SIP is `ControlLoop.sip_stale_host_s` old
+   (`ControlLoop.quiet_deadline_s`), between ticks if that is where it falls;
 4. the run ends by the same rules as a scripted daemon run (`pioneer_bridge.cycle.ending`),
    with a time limit added.
 
@@ -179,6 +180,7 @@ class Episode:
             self._sip = None
             return None
         self._sip = sip
+        self._stop_if_quiet(before_s=self._now_s)  # the stop the reader sent while it waited
         if self.opts.keep_sips:
             self.sips.append((self._sip, self._now_s, self._now_s - t))
         return self.loop.observe(self._sip, self._now_s)
@@ -195,9 +197,7 @@ class Episode:
                 self._commands.append((self._now_s, out.cmd_vel_mm_s, out.cmd_rvel_deg_s))
             self._after_cycle(out)
         else:
-            quiet = self.loop.on_quiet(self._now_s)
-            if quiet is not None:
-                self._commands.append((self._now_s, 0, 0))
+            self._stop_if_quiet(before_s=t_next)
             if self.t_s >= self.limit_s - 1e-9:
                 self.finished, self.end_reason = True, f"time limit ({self.limit_s:g} s)"
         self._modes.append(self.loop.last_mode.value)
@@ -205,6 +205,14 @@ class Episode:
         if self.finished:
             return
         self._run_until(t_next)
+
+    def _stop_if_quiet(self, before_s: float) -> None:
+        """The daemon's reader waits for a SIP with a timeout and stops the robot when it
+        expires (`pioneer_bridge.session`): if that moment comes before ``before_s``, the stop
+        goes out then, not at the next tick."""
+        at_s = self.loop.quiet_deadline_s + 1e-9
+        if at_s < before_s and self.loop.on_quiet(at_s) is not None:
+            self._commands.append((at_s, 0, 0))
 
     def _after_cycle(self, out: CycleOutput) -> None:
         record = self.loop.record(out)

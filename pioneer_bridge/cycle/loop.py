@@ -335,6 +335,13 @@ class ControlLoop:
         stale = self.safety_cfg.sip_stale_s
         return max(stale / max(1.0, self.clock.rate), min(stale, STALE_SIP_HOST_FLOOR_S))
 
+    @property
+    def quiet_deadline_s(self) -> float:
+        """The time (``now_s``'s clock) after which `on_quiet` stops the robot if no SIP has
+        come: the last SIP's, or the session's start, plus `sip_stale_host_s`."""
+        last_s = self._session_start_s if self._last_sip_s is None else self._last_sip_s
+        return last_s + self.sip_stale_host_s
+
     def on_quiet(self, now_s: float) -> tuple[Stop, bytes] | None:
         """No SIP lately: the stop and its VEL 0 / RVEL 0 bytes, once per quiet spell, as soon
         as the last SIP is older than ``sip_stale_s`` of robot time (the robot's own watchdog

@@ -56,16 +56,21 @@ def test_the_daemons_loop_replays_the_benchmarks_sips_to_the_same_commands_and_r
     daemon_loop.session_started(0.0)
     decoder = StreamDecoder()
     records, commands = [], []
+    quiet_stops = 0
     for sip, now_s, latency_s in episode.sips:
         (body,) = decoder.feed(encode_packet(sip))
         wire_sip = decode_packet(body)
         assert wire_sip == sip
+        # The reader's timeout: the stale-SIP stop when the last SIP got too old before this one.
+        if daemon_loop.quiet_deadline_s < now_s:
+            quiet_stops += daemon_loop.on_quiet(daemon_loop.quiet_deadline_s + 1e-9) is not None
         out = daemon_loop.on_sip(wire_sip, now_s)
         daemon_loop.note_latency(latency_s)  # as the daemon's reader does after the write
         commands.append(out.commands)
         records.append(daemon_loop.record(out))
     assert commands == episode_commands
     assert records == outcome.records
+    assert quiet_stops > 0  # the replay went through stale-SIP stops too
 
 
 def test_batched_lockstep_equals_each_robot_alone() -> None:
