@@ -3,7 +3,6 @@ the daemon's configuration for --hil; a bad file is refused with its name and wh
 
 from __future__ import annotations
 
-import argparse
 import json
 import tomllib
 from pathlib import Path
@@ -12,32 +11,10 @@ from typing import Any
 import pytest
 
 from pioneer_bridge.bench.hil import daemon_config
-from pioneer_bridge.commands import bench
 from pioneer_bridge.config import parse_config
 from pioneer_bridge.envelope import EnvelopeConfig
 
-LINE_WITH_BOX = """
-[robot]
-model = "p2de"
-start = [0.0, 0.0, 0.0]
-
-[path]
-kind = "line"
-from = [0.0, 0.0]
-to = [3000.0, 0.0]
-
-[[obstacles]]
-kind = "box"
-min = [1400.0, -150.0]
-max = [1700.0, 150.0]
-known = false
-"""
-
-
-def main(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="pioneer-bridge")
-    bench.add_parser(parser.add_subparsers(dest="verb", required=True))
-    return bench.run(parser.parse_args(argv))
+from .test_suite_end_to_end import LINE_WITH_BOX, main  # a line past a box; the bench verb
 
 
 def _run(tmp_path: Path, name: str, *extra: str) -> tuple[dict[str, Any], dict[str, Any]]:
