@@ -58,6 +58,7 @@ from sim.world import load_world
 #: The envelope the daemon runs with when its configuration file has no [envelope] table.
 DAEMON_ENVELOPE = EnvelopeConfig()
 
+
 class HilError(RuntimeError):
     """A HIL run could not be carried out (names the process and what it said)."""
 
