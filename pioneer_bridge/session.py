@@ -82,8 +82,8 @@ class Session:
                 self._write(commands)
                 stale_sent = True
                 self.on_event("warning", f"stop: {stop}")
-            deadline_s = self._last_sip_s + (self.link_lost_s if stale_sent
-                                             else self.loop.sip_stale_host_s)
+            deadline_s = (self._last_sip_s + self.link_lost_s if stale_sent
+                          else self.loop.quiet_deadline_s)
             try:
                 async with asyncio.timeout(max(0.0, deadline_s - time.monotonic())):
                     arrival_ns, data = await transport.read()

@@ -12,7 +12,6 @@ import argparse
 import dataclasses
 import sys
 import time
-import tomllib
 from collections import Counter
 from pathlib import Path
 
@@ -35,7 +34,8 @@ from pioneer_bridge.bench.suites import (
     stress_suite,
     user_suite,
 )
-from pioneer_bridge.envelope import EnvelopeConfig, format_envelope, parse_envelope
+from pioneer_bridge.config import load_config
+from pioneer_bridge.envelope import EnvelopeConfig, format_envelope
 
 
 def _worlds(args: argparse.Namespace) -> list[str]:
@@ -82,27 +82,14 @@ def link_model(args: argparse.Namespace) -> LinkModel:
 
 def envelope_config(args: argparse.Namespace) -> EnvelopeConfig:
     """The envelope every run uses: the daemon's defaults, off with ``--no-envelope``, or the
-    ``[envelope]`` table of the ``--envelope`` file (the daemon's configuration format)."""
+    ``[envelope]`` table of the daemon configuration file ``--envelope`` names (read and checked
+    as the daemon reads it, `load_config`; its other tables are not used)."""
     path = getattr(args, "envelope", None)
     if path is None:
         return EnvelopeConfig(enabled=not args.no_envelope)
     if args.no_envelope:
         raise ValueError("--envelope and --no-envelope: give one of them")
-    file = Path(path)
-    try:
-        data = tomllib.loads(file.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ValueError(f"--envelope {file}: cannot read it ({exc.strerror})") from exc
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"--envelope {file}: not a TOML file ({exc})") from exc
-    others = sorted(key for key in data if key != "envelope")
-    if others:
-        raise ValueError(f"--envelope {file}: bench reads only an [envelope] table, found "
-                         f"{', '.join(others)}")
-    table = data.get("envelope")
-    if not isinstance(table, dict):
-        raise ValueError(f"--envelope {file}: no [envelope] table")
-    return parse_envelope(table, str(file))
+    return load_config(Path(path), explicit=True).envelope
 
 
 def main(args: argparse.Namespace) -> int:

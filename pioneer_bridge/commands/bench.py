@@ -75,9 +75,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--envelope",
         default=None,
         metavar="FILE",
-        help="a TOML file whose [envelope] table (the daemon's configuration format, "
-        "docs/envelope.md) sets the safety envelope for every run; keys it leaves out keep "
-        "their defaults",
+        help="a daemon configuration file (as run --config reads it) whose [envelope] table "
+        "sets the safety envelope for every run; keys it leaves out keep their defaults, its "
+        "other tables are not used",
     )
     parser.add_argument(
         "--hil",

@@ -346,8 +346,7 @@ class ControlLoop:
         """No SIP lately: the stop and its VEL 0 / RVEL 0 bytes, once per quiet spell, as soon
         as the last SIP is older than ``sip_stale_s`` of robot time (the robot's own watchdog
         would stop it only after about 2 s, §2.3); None otherwise."""
-        last_s = self._session_start_s if self._last_sip_s is None else self._last_sip_s
-        if self._quiet_stop_sent or now_s - last_s <= self.sip_stale_host_s:
+        if self._quiet_stop_sent or now_s <= self.quiet_deadline_s:
             return None
         stop = safety.check(safety.SafetyInput(now_s=now_s, link_up=True,
                                                last_sip_s=self._last_sip_s,

@@ -1,5 +1,6 @@
-"""`bench --envelope FILE`: the file's [envelope] table reaches every run, in-process and in
-the daemon's configuration for --hil; a bad file is refused with its name and what is wrong."""
+"""`bench --envelope FILE`: the [envelope] table of a daemon configuration file reaches every
+run, in-process and in the daemon's configuration for --hil; a bad file is refused with its name
+and what is wrong."""
 
 from __future__ import annotations
 
@@ -29,8 +30,8 @@ def _run(tmp_path: Path, name: str, *extra: str) -> tuple[dict[str, Any], dict[s
     return row, details
 
 
-def _file(tmp_path: Path, text: str) -> str:
-    path = tmp_path / "envelope.toml"
+def _file(tmp_path: Path, text: str, name: str = "envelope.toml") -> str:
+    path = tmp_path / name
     path.write_text(text)
     return str(path)
 
@@ -49,13 +50,27 @@ def test_the_files_envelope_is_the_one_every_run_uses(tmp_path: Path) -> None:
     assert default["min_clearance_mm"] < 250.0 <= wide["min_clearance_mm"]
 
 
+def test_a_daemon_configuration_file_gives_its_envelope_and_nothing_else(tmp_path: Path) -> None:
+    # The robot's own file: the other tables are checked as the daemon checks them, not used.
+    robot = _file(tmp_path, '[link]\nconnect = "serial:///dev/ttyUSB0"\nlink_lost_s = 5.0\n'
+                            '[envelope]\nmargin_mm = 250\n', "robot.toml")
+    wide = _file(tmp_path, "[envelope]\nmargin_mm = 250\n", "wide.toml")
+    def outcome(name: str, *extra: str) -> tuple[dict[str, Any], int]:
+        row, details = _run(tmp_path, name, *extra)  # details carry the wall time: not those
+        return row, details["envelope_interventions"]
+
+    from_robot = outcome("robot", "--envelope", robot)
+    assert from_robot[0]["min_clearance_mm"] >= 250.0  # the file's margin, not the default
+    assert from_robot == outcome("wide", "--envelope", wide)
+    no_table = _file(tmp_path, "[link]\nlink_lost_s = 5.0\n", "no-table.toml")
+    assert outcome("no-table", "--envelope", no_table) == outcome("defaults")
+
+
 @pytest.mark.parametrize(("text", "problem"), [
     ("[envelope]\nmargin = 50\n", "[envelope] margin: unknown key"),
     ("[envelope]\nmargin_mm = -5\n", "[envelope] margin_mm: must be >= 0, got -5"),
-    ("[envelope]\nmargin_mm = 120\n[link]\nurl = \"x\"\n",
-     "bench reads only an [envelope] table, found link"),
-    ("# nothing\n", "no [envelope] table"),
-    ("[envelope\n", "not a TOML file"),
+    ("[envelope]\nmargin_mm = 120\n[link]\nlink_lost = 5\n", "[link] link_lost: unknown key"),
+    ("[envelope\n", "TOML syntax error"),
 ])
 def test_a_bad_envelope_file_is_refused_with_its_name_and_the_problem(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, problem: str
@@ -72,7 +87,7 @@ def test_a_missing_file_and_both_switches_are_refused(
 ) -> None:
     missing = str(tmp_path / "absent.toml")
     assert main(["bench", "--envelope", missing, "--out", str(tmp_path / "o")]) == 2
-    assert f"--envelope {missing}: cannot read it" in capsys.readouterr().err
+    assert f"{missing}: configuration file not found" in capsys.readouterr().err
     path = _file(tmp_path, "[envelope]\nmargin_mm = 120\n")
     assert main(["bench", "--envelope", path, "--no-envelope", "--out",
                  str(tmp_path / "o")]) == 2
