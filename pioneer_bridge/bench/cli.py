@@ -35,7 +35,7 @@ from pioneer_bridge.bench.suites import (
     user_suite,
 )
 from pioneer_bridge.config import load_config
-from pioneer_bridge.envelope import EnvelopeConfig, format_envelope
+from pioneer_bridge.envelope import EnvelopeConfig, non_default
 
 
 def _worlds(args: argparse.Namespace) -> list[str]:
@@ -145,9 +145,9 @@ def main(args: argparse.Namespace) -> int:
             print(f"pioneer-bridge bench: {exc}", file=sys.stderr)
             return 2
     wall = time.perf_counter() - t0
-    if envelope != EnvelopeConfig():
-        settings = format_envelope(envelope).splitlines()[1:]
-        print(f"envelope settings: {', '.join(settings)}")
+    changed = non_default(envelope)
+    if changed:
+        print("envelope settings: " + ", ".join(f"{k} = {v}" for k, v in changed.items()))
     return report(results, out_dir, wall, args)
 
 

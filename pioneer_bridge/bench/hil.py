@@ -51,7 +51,8 @@ from pioneer_bridge.bench.metrics import RunTrace, compute_metrics
 from pioneer_bridge.bench.pool import Progress
 from pioneer_bridge.bench.runner import CYCLE_S, reference_array, time_limit_for
 from pioneer_bridge.bench.suites import Scenario
-from pioneer_bridge.envelope import EnvelopeConfig, format_envelope
+from pioneer_bridge.bench.tune import toml_text
+from pioneer_bridge.envelope import EnvelopeConfig, non_default
 from pioneer_bridge.processes import start_bridge, start_sim, stop_process
 from sim.world import load_world
 
@@ -77,8 +78,9 @@ class HilRun:
 def daemon_config(envelope: EnvelopeConfig) -> str:
     """The daemon's configuration file for a run: its defaults, whatever the machine has
     installed, but for the envelope bench was given."""
-    header = "# pioneer-bridge bench --hil: daemon defaults\n"
-    return header + ("" if envelope == DAEMON_ENVELOPE else format_envelope(envelope))
+    changed = non_default(envelope)
+    return toml_text({"envelope": changed} if changed else {},
+                     ["pioneer-bridge bench --hil: daemon defaults"])
 
 
 def run_processes(

@@ -20,7 +20,7 @@ from collections.abc import Iterable, Sequence
 
 from pioneer_bridge.envelope.backoff import BackOff
 from pioneer_bridge.envelope.body import Body, Pose, PoseLike
-from pioneer_bridge.envelope.config import EnvelopeConfig, format_envelope, parse_envelope
+from pioneer_bridge.envelope.config import EnvelopeConfig, non_default, parse_envelope
 from pioneer_bridge.envelope.freshness import FreeSpace, free_space, stopping_speed
 from pioneer_bridge.envelope.knownmap import KnownMap
 from pioneer_bridge.envelope.limiter import Verdict, VerdictKind, limit_command
@@ -41,9 +41,9 @@ __all__ = [
     "SonarMemory",
     "Verdict",
     "VerdictKind",
-    "format_envelope",
     "free_space",
     "limit_command",
+    "non_default",
     "parse_envelope",
     "stopping_speed",
 ]

@@ -19,7 +19,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any
 
-__all__ = ["EnvelopeConfig", "format_envelope", "parse_envelope"]
+__all__ = ["EnvelopeConfig", "non_default", "parse_envelope"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -148,17 +148,12 @@ def _problem(key: str, value: Any) -> str | None:
     return None
 
 
-def format_envelope(config: EnvelopeConfig) -> str:
-    """The ``[envelope]`` TOML table that `parse_envelope` reads back as ``config``: the
-    header and one line per key that differs from the default."""
+def non_default(config: EnvelopeConfig) -> dict[str, Any]:
+    """The keys of ``config`` that differ from the defaults, with their values: the
+    ``[envelope]`` table that `parse_envelope` reads back as ``config``."""
     default = EnvelopeConfig()
-    lines = ["[envelope]"]
-    for f in fields(EnvelopeConfig):
-        value = getattr(config, f.name)
-        if value != getattr(default, f.name):
-            text = ("true" if value else "false") if isinstance(value, bool) else repr(value)
-            lines.append(f"{f.name} = {text}")
-    return "\n".join(lines) + "\n"
+    return {f.name: getattr(config, f.name) for f in fields(EnvelopeConfig)
+            if getattr(config, f.name) != getattr(default, f.name)}
 
 
 def parse_envelope(table: Mapping[str, Any], where: str) -> EnvelopeConfig:

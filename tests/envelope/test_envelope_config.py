@@ -9,7 +9,7 @@ from typing import Any
 import pytest
 
 from pioneer_bridge.config import Limits
-from pioneer_bridge.envelope import EnvelopeConfig, format_envelope, parse_envelope
+from pioneer_bridge.envelope import EnvelopeConfig, non_default, parse_envelope
 
 
 def test_the_decelerations_default_to_the_daemons_limits() -> None:
@@ -32,13 +32,13 @@ def test_a_toml_table_round_trips() -> None:
     assert parse_envelope({}, "robot.toml") == EnvelopeConfig()
 
 
-def test_format_envelope_writes_the_table_parse_envelope_reads_back() -> None:
+def test_non_default_is_the_table_parse_envelope_reads_back() -> None:
     cfg = EnvelopeConfig(enabled=False, margin_mm=112.5, memory_points=300, carve_mm=25.0)
-    text = format_envelope(cfg)
-    assert text.splitlines() == ["[envelope]", "enabled = false", "margin_mm = 112.5",
-                                 "memory_points = 300", "carve_mm = 25.0"]
-    assert parse_envelope(tomllib.loads(text)["envelope"], "x.toml") == cfg
-    assert format_envelope(EnvelopeConfig()) == "[envelope]\n"  # the defaults: no key
+    table = non_default(cfg)
+    assert table == {"enabled": False, "margin_mm": 112.5, "memory_points": 300,
+                     "carve_mm": 25.0}
+    assert parse_envelope(table, "x.toml") == cfg
+    assert non_default(EnvelopeConfig()) == {}  # the defaults: no key
 
 
 @pytest.mark.parametrize(("key", "value", "problem"), [
