@@ -5,12 +5,15 @@ sonar every 40 ms in its polling order (default 0..7 and 8..15; POLLING changes 
 SIP carries the 2-3 readings completed since the last one. MobileSim instead reports every sonar
 every cycle (§6.3); the emulator keeps the real timing so the daemon is tested against it.
 
-Cone: each sonar is a cone (default 30°, MobileSim's field of view) sampled by ``rays`` rays.
-A ray echoes from the first surface it meets if the incidence angle there (between the ray and
-the surface normal) is at most ``max_incidence_deg``; beyond it the sound reflects away
-(specular loss). The reading is the nearest echo of the cone plus seeded Gaussian noise, clamped
-to 100 mm (blind zone: closer objects read as the minimum) .. 5000 mm; no echo reads 5000 mm,
-the ARIA/MobileSim maximum (§6.3).
+Cone: each sonar is a cone (default 30°, MobileSim's field of view) sampled by ``rays`` rays,
+31 by default: one a degree. A real beam is continuous, and its nearest echo is often a convex
+corner pointing at the transducer. Between two rays such a corner is missed, and the reading
+comes from the faces behind it: with rays 5° apart a box corner 216 mm away read 234 mm, with
+1° a corner at 300 mm reads within 3 mm (tests/sim/test_sonar.py). A ray echoes from the first
+surface it meets if the incidence angle there (between the ray and the surface normal) is at
+most ``max_incidence_deg``; beyond it the sound reflects away (specular loss). The reading is
+the nearest echo of the cone plus seeded Gaussian noise, clamped to 100 mm (blind zone: closer
+objects read as the minimum) .. 5000 mm; no echo reads 5000 mm, the ARIA/MobileSim maximum (§6.3).
 """
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ class SonarConfig:
     """Parameters of the sonar model; the defaults follow docs/p2os.md §6.3."""
 
     cone_deg: float = 30.0
-    rays: int = 7
+    rays: int = 31
     min_range_mm: float = 100.0
     max_range_mm: float = 5000.0
     noise_mm: float = 5.0
