@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from protocol.robots import robot_params
-from sim.geometry import Circle, Polygon, Shape, ShapeSet, wall_polygon
+from sim.geometry import Circle, Polygon, Shape, ShapeSet, body_corners, wall_polygon
 from sim.robot import SimRobot
 from sim.sonar import SonarConfig, SonarModel, SonarSchedule
 from sim.world import load_world, parse_world
@@ -175,18 +175,16 @@ def _square_corner_first(range_mm: float, bearing_deg: float, side_mm: float = 2
     """A square whose corner points at the origin from ``range_mm`` away at ``bearing_deg``:
     both faces meet the line of sight at 45°, within the echo's incidence limit."""
     a = math.radians(bearing_deg)
-    tip = (range_mm * math.cos(a), range_mm * math.sin(a))
-    corners = [tip]
-    for turn_deg, length in ((45.0, side_mm), (0.0, side_mm * math.sqrt(2.0)), (-45.0, side_mm)):
-        b = a + math.radians(turn_deg)
-        corners.append((tip[0] + length * math.cos(b), tip[1] + length * math.sin(b)))
-    return Polygon(tuple(corners))
+    centre = range_mm + side_mm / math.sqrt(2.0)  # the corner, then half the diagonal beyond
+    half = side_mm / 2.0
+    return Polygon(body_corners(centre * math.cos(a), centre * math.sin(a), a + math.pi / 4.0,
+                                half, half, side_mm))
 
 
 def test_a_corner_between_two_rays_reads_near_its_range() -> None:
     # The corner 2.5° off the axis: halfway between two rays of a cone sampled every 5°, whose
     # rays beside it meet the faces behind it; the default 1° sampling reads within 3 mm.
-    corner = [_square_corner_first(300.0, 2.5)]
+    corner: list[Shape] = [_square_corner_first(300.0, 2.5)]
     assert _model(corner).measure([0.0], [0.0], [0.0])[0] == pytest.approx(300.0, abs=3.0)
     coarse = _model(corner, SonarConfig(noise_mm=0.0, rays=7)).measure([0.0], [0.0], [0.0])[0]
     assert coarse > 310.0
