@@ -17,6 +17,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+from pioneer_bridge.cycle.blocked import DetourRules
 from pioneer_bridge.envelope.config import EnvelopeConfig, parse_envelope
 from pioneer_bridge.errors import ConfigError
 from pioneer_bridge.url import LinkUrl, SerialUrl, parse_link_url
@@ -120,6 +121,7 @@ class DaemonConfig:
     safety: Safety = field(default_factory=Safety)
     odometry: OdometryCorrection = field(default_factory=OdometryCorrection)  # calibrate's
     envelope: EnvelopeConfig = field(default_factory=EnvelopeConfig)  # the safety envelope
+    detour: DetourRules = field(default_factory=DetourRules)  # when blocked on the path
 
 
 _TABLES: dict[str, set[str]] = {
@@ -134,6 +136,7 @@ _TABLES: dict[str, set[str]] = {
     "safety": {f.name for f in Safety.__dataclass_fields__.values()},
     "odometry": {"ticks_mm_scale", "rev_count_scale", "drift_deg_per_m"},
     "envelope": {f.name for f in fields(EnvelopeConfig)},
+    "detour": {f.name for f in fields(DetourRules)},
 }
 
 
@@ -322,7 +325,32 @@ def parse_config(data: Mapping[str, Any], file: Path) -> DaemonConfig:
                         path=path, log_dir=log_dir, log_rotate_mb=log_rotate_mb,
                         log_rotate_hours=log_rotate_hours, socket=socket, limits=limits,
                         safety=safety, odometry=_parse_odometry(reader("odometry")),
-                        envelope=_parse_envelope(data.get("envelope", {}), where))
+                        envelope=_parse_envelope(data.get("envelope", {}), where),
+                        detour=_parse_detour(reader("detour")))
+
+
+def _parse_detour(reader: _Reader) -> DetourRules:
+    """[detour]: when a robot blocked on its path backs off and plans around (docs/daemon.md)."""
+    d = DetourRules()
+    counts: dict[str, int] = {}
+    for key in ("max_detours", "progress_points"):
+        value = reader.data.get(key, getattr(d, key))
+        least = 0 if key == "max_detours" else 1
+        if isinstance(value, bool) or not isinstance(value, int) or value < least:
+            raise reader.fail(key, f"expected an integer >= {least}, got {value!r}")
+        counts[key] = value
+    at_least_zero = {key: reader.number(key, getattr(d, key), positive=False)
+                     for key in ("back_mm", "back_max_s")}
+    for key, value in at_least_zero.items():
+        if value < 0.0:
+            raise reader.fail(key, f"must be >= 0, got {value!r}")
+    return DetourRules(enabled=reader.boolean("enabled", d.enabled),
+                       after_s=reader.number("after_s", d.after_s),
+                       max_detours=counts["max_detours"],
+                       progress_points=counts["progress_points"],
+                       back_mm=at_least_zero["back_mm"],
+                       back_mm_s=reader.number("back_mm_s", d.back_mm_s),
+                       back_max_s=at_least_zero["back_max_s"])
 
 
 def _parse_envelope(table: Mapping[str, Any], where: str) -> EnvelopeConfig:

@@ -391,6 +391,11 @@ class Daemon:
     def on_cycle(self, out: CycleOutput, record: CycleRecord, log_time_ns: int,
                  now_s: float) -> None:
         """The run log's listener: a failing disk stops logging, never the robot."""
+        if out.detour is not None:
+            self._event("warning", out.detour.text)
+            if out.detour.trajectory is not None and self.runlog is not None:
+                with contextlib.suppress(Exception):
+                    self.runlog.write_reference(out.detour.trajectory.points(), log_time_ns)
         if self.runlog is None:
             return
         try:
@@ -553,9 +558,11 @@ class Daemon:
         assert plan.trajectory is not None
         if self.loop is not None:
             self.loop.set_navigator(plan.make_navigator(self._model or "p2de"),
-                                    plan.trajectory.n + 1)
-            if world_changed and self.loop.envelope is not None:
-                self.loop.envelope.set_known_obstacles(plan.known_shapes())
+                                    plan.trajectory.n + 1, plan.trajectory)
+            if world_changed:
+                self.loop.replanner = plan.make_replanner(self._model or "p2de")
+                if self.loop.envelope is not None:
+                    self.loop.envelope.set_known_obstacles(plan.known_shapes())
             if self._until_done is not None:
                 self._until_done.new_path(self.loop.robot_t_s)
         if self.runlog is not None:

@@ -145,6 +145,9 @@ class UntilDone:
     def on_cycle(self, out: CycleOutput, record: CycleRecord, log_time_ns: int,
                  now_s: float) -> None:
         end = self.ending.update(out, out.robot_t_s, record.w_deg_s)
+        if end is None and out.detour is not None and out.detour.trajectory is not None:
+            # A detour: a new reference from the next cycle on (this cycle's is the old one).
+            self.ending.reset_progress(out.robot_t_s)
         if end is not None and not self._reported:
             self._reported = True
             self.on_end(end)

@@ -81,7 +81,19 @@ class RunPlan:
         return ControlLoop(params, start=self.start, limits=cfg.limits, safety_cfg=cfg.safety,
                            navigator=navigator,
                            trajectory_len=0 if self.trajectory is None else self.trajectory.n + 1,
-                           envelope=Envelope(params, cfg.envelope, self.known_shapes()))
+                           envelope=Envelope(params, cfg.envelope, self.known_shapes()),
+                           reference=self.trajectory, replanner=self.make_replanner(model),
+                           detour_rules=cfg.detour)
+
+    def make_replanner(self, model: str) -> Any:
+        """The cycle's detour planner for robot ``model`` around this plan's known obstacles
+        (`pioneer_bridge.control.detour`), with a fresh navigator on each detour."""
+        from pioneer_bridge.control.detour import detour_planner
+        from pioneer_bridge.control.navigator import Navigator
+
+        controller = _for_model(self.controller, model)
+        return detour_planner(self.known_shapes(), controller, model,
+                              lambda trajectory: Navigator(controller, trajectory))
 
 
 def _for_model(controller: Any, model: str) -> Any:

@@ -20,7 +20,7 @@ from pathlib import Path
 from pioneer_bridge.bench.purepursuit import PurePursuit, SonarMountXY
 from pioneer_bridge.control.config import ControllerConfig
 from pioneer_bridge.control.trajectory import Trajectory
-from pioneer_bridge.cycle.loop import Navigating
+from pioneer_bridge.cycle.loop import Navigating, Replanner
 from sim.world import World
 
 #: Controller name -> the controller configuration it runs (and builds its reference with).
@@ -101,3 +101,16 @@ def parse_controllers(text: str) -> list[str]:
         return [check_name(n) for n in names]
     except ValueError as exc:
         raise ValueError(f"--controllers: {exc}") from None
+
+
+def make_replanner(name: str, world: World) -> Replanner | None:
+    """The cycle's detour planner for controller ``name`` in ``world`` (as the daemon builds
+    it, `pioneer_bridge.plan.RunPlan.make_loop`); None for the pure-pursuit baseline, which
+    is kept as simple as it was measured."""
+    if check_name(name) == "pure-pursuit":
+        return None
+    from pioneer_bridge.control.detour import detour_planner
+
+    model = world.robot.model
+    return detour_planner(world.known_shapes(), controller_config(config_name_of(name)), model,
+                          lambda trajectory: make_navigator(name, trajectory, model))

@@ -21,6 +21,7 @@ from pioneer_bridge.bench.controllers import (
     build_reference,
     config_name_of,
     make_navigator,
+    make_replanner,
     output_label,
 )
 from pioneer_bridge.bench.linkmodel import LinkModel
@@ -127,7 +128,8 @@ def _episode(job: Job) -> Episode:
         link=job.link,
         envelope=job.envelope,
     )
-    return Episode(world, navigator, trajectory, options)
+    return Episode(world, navigator, trajectory, options,
+                   replanner=make_replanner(job.controller, world))
 
 
 def _finish(job: Job, episode: Episode, outcome: RunOutcome, wall_s: float) -> JobResult:
@@ -147,12 +149,14 @@ def _finish(job: Job, episode: Episode, outcome: RunOutcome, wall_s: float) -> J
         if job.write_log:
             log_path = str(
                 write_log(
-                    stem.with_suffix(".mcap"), world, reference, outcome.records, job.sonar_cones
+                    stem.with_suffix(".mcap"), world, reference, outcome.records, job.sonar_cones,
+                    outcome.detours,
                 )
             )
         if job.plot == "all" or (job.plot == "failures" and not meets_goals(metrics)):
             title = f"{job.scenario} - {job.controller}"
-            png = write_plot(stem.with_suffix(".png"), world, reference, outcome.records, title)
+            png = write_plot(stem.with_suffix(".png"), world, reference, outcome.records, title,
+                             outcome.detours)
             png_path = str(png)
     return JobResult(
         job.index,
@@ -231,8 +235,10 @@ def write_log(
     reference: np.ndarray,
     records: list[CycleRecord],
     sonar_cones: bool = False,
+    detours: Sequence[tuple[float, Trajectory]] = (),
 ) -> Path:
-    """The run as the daemon would log it (``RunLog``, same ``/pioneer/cycle`` channel).
+    """The run as the daemon would log it (``RunLog``, same ``/pioneer/cycle`` channel; each
+    detour's reference written after the cycle that took it, as the daemon writes it).
 
     The log is written after the run, so the daemon's once-a-second flush (crash safety) is not
     needed; the Foxglove sonar-cone scene is left out unless ``sonar_cones`` (it is three
@@ -255,17 +261,27 @@ def write_log(
         metadata={"source": "pioneer-bridge bench (in-process)"},
         flush_interval_s=3600.0,
     ) as log:
+        pending = list(detours)
         for rec in records:
             log.write_cycle(rec, _cycle_log_time_ns(rec.t_s))
+            while pending and pending[0][0] <= rec.t_s:
+                log.write_reference(pending.pop(0)[1].points(), _detour_log_time_ns(rec.t_s))
     return path
 
 
+def _detour_log_time_ns(t_s: float) -> int:
+    """Just after the log time of the cycle at ``t_s``: the cycles from the next on follow it."""
+    return _cycle_log_time_ns(t_s) + 1
+
+
 def write_plot(
-    path: Path, world: World, reference: np.ndarray, records: list[CycleRecord], title: str
+    path: Path, world: World, reference: np.ndarray, records: list[CycleRecord], title: str,
+    detours: Sequence[tuple[float, Trajectory]] = (),
 ) -> Path:
     """The paper-style figure of the run (``plot_run``), drawn from memory, not re-read."""
     from pioneer_bridge.logs.channels import obstacles_from_world
     from pioneer_bridge.logs.plot import RunData, plot_run
+    from pioneer_bridge.logs.reader import PathChange
 
     cycles = tuple(records)
     data = RunData(
@@ -276,5 +292,9 @@ def write_plot(
         world_name=world.source.name,
         world_text=world.text,
         robot_model=world.robot.model,
+        cycle_log_ns=tuple(_cycle_log_time_ns(c.t_s) for c in cycles) if detours else (),
+        changes=tuple(PathChange(_detour_log_time_ns(t_s), tuple(
+            (float(x), float(y), float(a)) for x, y, a in trajectory.points()))
+            for t_s, trajectory in detours),
     )
     return plot_run(data, path, width_px=1200, height_px=600, title=title)

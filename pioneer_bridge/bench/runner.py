@@ -42,7 +42,7 @@ from pioneer_bridge.config import Limits, Safety, StartPose
 from pioneer_bridge.control.trajectory import Trajectory
 from pioneer_bridge.control.types import NavInput, NavOutput
 from pioneer_bridge.cycle.ending import EndingRules, RunEnding
-from pioneer_bridge.cycle.loop import ControlLoop, CycleOutput, Navigating
+from pioneer_bridge.cycle.loop import ControlLoop, CycleOutput, Navigating, Replanner
 from pioneer_bridge.envelope import Envelope, EnvelopeConfig
 from pioneer_bridge.logs.record import CycleRecord
 from protocol import Command, Sip, SonarReading, robot_params
@@ -80,6 +80,9 @@ class RunOutcome:
     end_reason: str
     sim_contacts: int
     records: list[CycleRecord] = field(default_factory=list)
+    #: the detours taken: (the cycle's ``t_s`` in its record, the new reference), in order;
+    #: the cycles after that one follow it
+    detours: list[tuple[float, Trajectory]] = field(default_factory=list)
 
 
 def reference_array(trajectory: Trajectory) -> np.ndarray:
@@ -109,11 +112,13 @@ class Episode:
         navigator: Navigating,
         trajectory: Trajectory,
         options: RunOptions | None = None,
+        replanner: Replanner | None = None,
     ) -> None:
+        """``replanner``: the cycle's detour planner (`ControlLoop`; None: no detours)."""
         from pioneer_bridge.link import movement_commands
 
         self.opts = opts = options or RunOptions()
-        self.world, self.navigator, self.trajectory = world, navigator, trajectory
+        self.world, self.trajectory = world, trajectory
         self.limit_s = (
             opts.time_limit_s
             if opts.time_limit_s is not None
@@ -134,6 +139,8 @@ class Episode:
             navigator=navigator,
             trajectory_len=trajectory.n + 1,
             envelope=Envelope(params, opts.envelope, world.known_shapes()),
+            reference=trajectory,
+            replanner=replanner,
         )
         self.loop.session_started(0.0)
         self.ending = RunEnding(dataclasses.replace(opts.ending, time_limit_s=self.limit_s))
@@ -147,12 +154,20 @@ class Episode:
         self._vs: list[float] = []
         self._modes: list[str] = []
         self.records: list[CycleRecord] = []
+        self.detours: list[tuple[float, Trajectory]] = []
         self.sips: list[tuple[Sip, float, float]] = []  # SIP, arrival, latency noted after it
         self.k = 0
         self.finished = False
         self.end_reason = "time limit"
         self._sip: Sip | None = None
         self._now_s = 0.0
+
+    @property
+    def navigator(self) -> Navigating:
+        """The navigator the cycle follows now (a detour replaces the first one)."""
+        navigator = self.loop.navigator
+        assert navigator is not None
+        return navigator
 
     @property
     def t_s(self) -> float:
@@ -219,6 +234,10 @@ class Episode:
         if self.opts.record_cycles:
             self.records.append(record)
         end = self.ending.update(out, self.t_s, record.w_deg_s)
+        if out.detour is not None and out.detour.trajectory is not None:
+            self.detours.append((record.t_s, out.detour.trajectory))
+            if end is None:  # a new reference from the next cycle on (this one's is the old)
+                self.ending.reset_progress(self.t_s)
         if end is not None:
             self.finished = True
             self.end_reason = "done" if end.done else end.reason
@@ -246,7 +265,8 @@ class Episode:
             tuple(self._modes),
         )
         return RunOutcome(
-            trace, self.limit_s, self.end_reason, self.robot.contact_count, self.records
+            trace, self.limit_s, self.end_reason, self.robot.contact_count, self.records,
+            self.detours,
         )
 
 

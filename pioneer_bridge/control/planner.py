@@ -138,6 +138,7 @@ def plan_path(
     goal_xy: Point,
     config: ControllerConfig,
     spacing_mm: float | None = None,
+    free_start_mm: float = 0.0,
 ) -> tuple[Point, ...]:
     """A smoothed polyline from start to goal around the world's known obstacles.
 
@@ -145,6 +146,10 @@ def plan_path(
     (default ``trajectory.spacing_mm``), passes the continuity check (module docstring). With
     ``planner.sonar_clearance`` the sonar inflation is tried first, then the minimum one; the
     error of the minimum one is raised when neither gives a path.
+
+    ``free_start_mm`` > 0: the cells within that distance of the start count as free whatever
+    the inflation (a robot already standing near an obstacle plans its way out of there; the
+    clearance statement above then holds outside that disc only).
     """
     from protocol.robots import robot_params
 
@@ -155,10 +160,11 @@ def plan_path(
         preferred = sonar_inflation_mm(world.robot.model, config.supervisor.leave_mm, pc.cell_mm)
         if preferred > minimum:
             try:
-                return _plan(world, start_xy, goal_xy, config, preferred, spacing)
+                return _plan(world, start_xy, goal_xy, config, preferred, spacing,
+                             free_start_mm)
             except PlanningError:
                 pass  # too narrow for the sonar clearance: plan at the minimum below
-    return _plan(world, start_xy, goal_xy, config, minimum, spacing)
+    return _plan(world, start_xy, goal_xy, config, minimum, spacing, free_start_mm)
 
 
 def planning_grid(
@@ -182,6 +188,19 @@ def planning_grid(
     return occupancy_grid(shapes, inflate_mm, cell, (x0, y0, max(xs) + pad, max(ys) + pad))
 
 
+def _freed(grid: Grid, centre: Point, radius_mm: float) -> Grid:
+    """``grid`` with every cell whose centre lies within ``radius_mm`` of ``centre`` free."""
+    import dataclasses
+
+    import numpy as np
+
+    nx, ny = grid.blocked.shape
+    xs = grid.x0_mm + (np.arange(nx) + 0.5) * grid.cell_mm
+    ys = grid.y0_mm + (np.arange(ny) + 0.5) * grid.cell_mm
+    near = np.hypot(xs[:, None] - centre[0], ys[None, :] - centre[1]) <= radius_mm
+    return dataclasses.replace(grid, blocked=grid.blocked & ~near)
+
+
 def _plan(
     world: Any,
     start_xy: Point,
@@ -189,6 +208,7 @@ def _plan(
     config: ControllerConfig,
     inflate: float,
     spacing_mm: float,
+    free_start_mm: float = 0.0,
 ) -> tuple[Point, ...]:
     """Plan with one inflation (robot centre to obstacle, mm)."""
     tc = config.trajectory
@@ -199,6 +219,8 @@ def _plan(
     if start_xy == goal_xy:
         raise PlanningError(f"no path {where}: start and goal coincide")
     grid = planning_grid(world, start_xy, goal_xy, config, inflate)
+    if free_start_mm > 0.0:
+        grid = _freed(grid, start_xy, free_start_mm)
     clear = f"{inflate:g} mm (robot radius + margin)"
     s_cell, g_cell = grid.cell_of(*start_xy), grid.cell_of(*goal_xy)
     for name, cell in (("start", s_cell), ("goal", g_cell)):

@@ -27,12 +27,17 @@ When SIPs stop coming, `on_quiet` (called by the reader's timer) says once when 
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
+
+import numpy as np
+import numpy.typing as npt
 
 from pioneer_bridge.config import Limits, Safety, StartPose
-from pioneer_bridge.control.trajectory import wrap_angle
+from pioneer_bridge.control.trajectory import Trajectory, wrap_angle
 from pioneer_bridge.control.types import (
     FRONT_SONARS,
     Mode,
@@ -42,9 +47,10 @@ from pioneer_bridge.control.types import (
     StopReason,
 )
 from pioneer_bridge.cycle import safety
+from pioneer_bridge.cycle.blocked import BlockedWatch, DetourRules
 from pioneer_bridge.cycle.bumpers import BumperRecovery
 from pioneer_bridge.cycle.clock import RobotClock
-from pioneer_bridge.envelope import Envelope, Verdict
+from pioneer_bridge.envelope import Envelope, Verdict, VerdictKind
 from pioneer_bridge.logs.record import CycleRecord
 from protocol import Command, RobotParams, Sip, encode_command
 from protocol.odometry import (
@@ -55,12 +61,17 @@ from protocol.odometry import (
     sonar_range_mm,
 )
 
+if TYPE_CHECKING:
+    from pioneer_bridge.control.detour import Detour
+
 #: After ENABLE 1 (sent at connect), wait this long for the SIP's motors flag, then send it again,
 #: at most ENABLE_ATTEMPTS more times; never after an e-stop (a person resumes: `ctl resume`).
 ENABLE_RETRY_S = 0.5
 ENABLE_ATTEMPTS = 3
 #: Teleop's dead-man: without a drive request for this long the robot stops.
 DEADMAN_S = 0.5
+#: Backing off before a detour ends early after the envelope stopped it this many cycles.
+BACKING_STOPPED_CYCLES = 5
 #: The modes in which the robot may move.
 MOVING = (Mode.TRACK, Mode.AVOID, Mode.TELEOP, Mode.ESCAPE)
 #: Robot time between a SIP leaving the robot and a command sent on it taking effect, beyond the
@@ -130,6 +141,24 @@ class CycleOutput:
     now_s: float
     cycle: int
     robot_t_s: float
+    #: The cycle found the robot blocked and asked for a detour: what it got (None: it did not).
+    detour: DetourEvent | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class DetourEvent:
+    """A detour request's outcome: the new reference (None: there is none) and, for people,
+    what was planned or why nothing was."""
+
+    text: str
+    trajectory: Trajectory | None
+
+
+#: Plans a detour off the reference in use, for the robot at a world pose, from its closest
+#: sample of that reference, around the sonar memory's points (N, 2): the new navigator with
+#: its detour, or why there is none.
+Replanner = Callable[[Trajectory, WorldPose, int, npt.NDArray[np.float64]],
+                     "tuple[Navigating, Detour] | str"]
 
 
 def clamp(value: float, limit: float) -> float:
@@ -144,7 +173,12 @@ class ControlLoop:
 
     def __init__(self, params: RobotParams, *, start: StartPose, limits: Limits,
                  safety_cfg: Safety, navigator: Navigating | None,
-                 trajectory_len: int = 0, envelope: Envelope | None = None) -> None:
+                 trajectory_len: int = 0, envelope: Envelope | None = None,
+                 reference: Trajectory | None = None, replanner: Replanner | None = None,
+                 detour_rules: DetourRules | None = None) -> None:
+        """``reference``: the navigator's trajectory; ``replanner``: what plans a detour off
+        it when the robot is blocked on its path (`pioneer_bridge.cycle.blocked`; None: the
+        robot is never detoured), by ``detour_rules``."""
         self.params = params
         self.limits = limits
         self.safety_cfg = safety_cfg
@@ -179,6 +213,11 @@ class ControlLoop:
         self.robot_t_s = 0.0
         self.bumpers = BumperRecovery()
         self.envelope = envelope
+        self.reference = reference
+        self.replanner = replanner
+        self.blocked = BlockedWatch(detour_rules)
+        self._backing: tuple[float, float, float] | None = None  # from (x, y) since t
+        self._backing_stopped = 0
         #: the cycle's own latency (SIP in to commands out) on the host's clock, as the reader
         #: measures it; the envelope counts it in robot time
         self.host_latency_s = 0.0
@@ -226,12 +265,17 @@ class ControlLoop:
         """A teleop drive request at ``now_s`` (valid for `DEADMAN_S`)."""
         self._drive = DriveRequest(v_mm_s, w_deg_s, now_s)
 
-    def set_navigator(self, navigator: Navigating | None, trajectory_len: int) -> None:
-        """Follow a new path from the current pose (control socket `path` / `goto`)."""
+    def set_navigator(self, navigator: Navigating | None, trajectory_len: int,
+                      reference: Trajectory | None = None) -> None:
+        """Follow a new path from the current pose (control socket `path` / `goto`);
+        ``reference``: the navigator's trajectory (None: no detour off it)."""
         self.navigator = navigator
         self.trajectory_len = trajectory_len
+        self.reference = reference
         self.path_done = False
         self.last_i_min = None
+        self.blocked.reset(self.robot_t_s)
+        self._backing = None
 
     # -- the cycle ---------------------------------------------------------------------------
 
@@ -286,6 +330,10 @@ class ControlLoop:
             self.last_i_min = nav.i_min
             if nav.mode is Mode.DONE:
                 self.path_done = True
+            elif self._backing is not None:  # blocked: backing off before a detour is planned
+                nav = dataclasses.replace(nav, v_mm_s=-self.blocked.rules.back_mm_s,
+                                          w_deg_s=0.0, mode=Mode.ESCAPE, stop=None,
+                                          to_go_mm=None)
         self._watch_battery(sip)
         bump = self.bumpers.step(sip.front_bumpers, sip.rear_bumpers, self.pose.x_mm,
                                  self.pose.y_mm)
@@ -322,10 +370,53 @@ class ControlLoop:
                     + self._commands(vel, rvel, now_s, rolling=rolling))
         self.last_mode = mode
         self.last_stop = stop
+        detour = self._watch_blocked(nav, verdict, stop)
         return CycleOutput(
             commands=commands, cmd_vel_mm_s=vel, cmd_rvel_deg_s=rvel, pose=self.pose, mode=mode,
             stop=stop, nav=nav, verdict=verdict, sip=sip, now_s=now_s, cycle=self.cycles,
-            robot_t_s=self.robot_t_s)
+            robot_t_s=self.robot_t_s, detour=detour)
+
+    def _watch_blocked(self, nav: NavOutput | None, verdict: Verdict | None,
+                       stop: Stop | None) -> DetourEvent | None:
+        """Back off and ask for a detour when the robot is blocked on its path (`BlockedWatch`);
+        a detour found replaces the navigator from the next cycle on."""
+        if (self.replanner is None or self.reference is None or nav is None
+                or nav.i_min is None or self.teleop or self.path_done):
+            return None
+        if stop is not None:
+            if stop.reason is StopReason.OPERATOR:  # paused on purpose: neither blocked nor backing
+                self.blocked.new_path(self.robot_t_s)
+                self._backing = None
+            return None
+        kind = None if verdict is None else verdict.kind
+        if self._backing is None:
+            if not self.blocked.step(int(nav.i_min), kind, self.robot_t_s):
+                return None
+            self._backing, self._backing_stopped = (self.pose.x_mm, self.pose.y_mm,
+                                                    self.robot_t_s), 0
+            return DetourEvent(f"blocked on the path: backing off up to "
+                               f"{self.blocked.rules.back_mm:g} mm to plan a detour", None)
+        rules = self.blocked.rules
+        x0, y0, t0 = self._backing
+        if kind is VerdictKind.STOPPED:
+            self._backing_stopped += 1
+        if (math.hypot(self.pose.x_mm - x0, self.pose.y_mm - y0) < rules.back_mm
+                and self._backing_stopped < BACKING_STOPPED_CYCLES
+                and self.robot_t_s - t0 < rules.back_max_s):
+            return None
+        self._backing = None
+        points = (self.envelope.memory.points.copy() if self.envelope is not None
+                  else np.zeros((0, 2)))
+        found = self.replanner(self.reference, self.pose, int(nav.i_min), points)
+        self.blocked.new_path(self.robot_t_s)
+        if isinstance(found, str):
+            return DetourEvent(f"blocked on the path, no detour: {found}", None)
+        navigator, detour = found
+        self.navigator = navigator
+        self.reference = detour.trajectory
+        self.trajectory_len = detour.trajectory.n + 1
+        self.last_i_min = None
+        return DetourEvent(f"blocked on the path: {detour.describe()}", detour.trajectory)
 
     @property
     def sip_stale_host_s(self) -> float:
@@ -418,6 +509,7 @@ class ControlLoop:
             state_of_charge_pct=None if sip.state_of_charge_pct is None
             else float(sip.state_of_charge_pct),
             cycle_latency_ms=cycle_latency_ms,
+            detour=None if out.detour is None else out.detour.text,
         )
 
     # -- internals ---------------------------------------------------------------------------

@@ -56,6 +56,7 @@ class CycleRecord:
     battery_v: float | None = None
     state_of_charge_pct: float | None = None  # only robots that report one
     cycle_latency_ms: float | None = None  # SIP arrival to commands written (daemon only)
+    detour: str | None = None  # the cycle found the robot blocked: the detour taken, or why none
 
     def as_json(self) -> dict[str, Any]:
         """The message body: every field, in order; non-finite numbers become null."""
@@ -138,6 +139,8 @@ _PROPERTIES: dict[str, dict[str, Any]] = {
     "bumper": {"type": ["string", "null"], "enum": [None, "front", "rear", "both"]},
     "battery_v": _NUM_OR_NULL, "state_of_charge_pct": _NUM_OR_NULL,
     "cycle_latency_ms": _NUM_OR_NULL,
+    "detour": {**_STR_OR_NULL,
+               "description": "blocked on the path: the detour planned, or why there is none"},
 }
 assert set(_PROPERTIES) == _FIELD_SET, "every CycleRecord field has a schema entry"
 

@@ -122,6 +122,11 @@ def test_shape_path_table_is_kept_for_the_world_loader(tmp_path: Path) -> None:
         ("[path]\nworld = \"a\"\ncsv = \"b\"\n", r"\[path\] csv: give only one"),
         ("[path]\nfile = \"a\"\n", r"\[path\] file: unknown key"),
         ("[robot\nmodel = 1\n", r"TOML syntax error"),
+        ("[detour]\nafter_s = 0\n", r"\[detour\] after_s: must be > 0"),
+        ("[detour]\nback_mm = -5\n", r"\[detour\] back_mm: must be >= 0"),
+        ("[detour]\nmax_detours = 1.5\n", r"\[detour\] max_detours: expected an integer"),
+        ("[detour]\nenabled = \"yes\"\n", r"\[detour\] enabled: expected true or false"),
+        ("[detour]\nwhen = 1\n", r"\[detour\] when: unknown key"),
     ],
 )
 def test_errors_name_file_and_key(tmp_path: Path, text: str, expected: str) -> None:
@@ -156,3 +161,12 @@ def test_user_socket_path_is_in_the_runtime_folder() -> None:
         assert user_socket_path({**env, "TMPDIR": "/var/tmp"}, uid=1000) == Path(
             "/var/tmp/pioneer-bridge-1000/pioneer-bridge.sock")
     assert user_socket_path({}, uid=7).parent.name == "pioneer-bridge-7"
+
+
+def test_the_detour_table_is_read(tmp_path: Path) -> None:
+    cfg = load_config(_write(tmp_path, "[detour]\nafter_s = 8\nmax_detours = 1\n"
+                                       "back_mm = 0\n"), explicit=True)
+    assert (cfg.detour.after_s, cfg.detour.max_detours, cfg.detour.back_mm) == (8.0, 1, 0.0)
+    assert cfg.detour.enabled
+    off = load_config(_write(tmp_path, "[detour]\nenabled = false\n"), explicit=True)
+    assert not off.detour.enabled

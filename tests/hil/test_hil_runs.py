@@ -112,3 +112,52 @@ def test_sigterm_mid_run_stops_the_robot_and_leaves_a_readable_log(
     latency = [e for e in daemon.events() if e.get("event") == "cycle latency"]
     assert latency and latency[0]["p99_ms"] >= latency[0]["p50_ms"] > 0
 
+
+
+CLOSED_PASSAGE = """\
+[robot]
+model = "p2de"
+start = [0.0, 0.0, 0.0]
+
+[path]
+kind = "line"
+from = [0.0, 0.0]
+to = [6000.0, 0.0]
+spacing_mm = 20.0
+
+# Two unforeseen boxes either side of the path leave 40 mm beside the 425 mm body: closed to
+# a robot that keeps 100 mm from everything. The way on is round the outside of either.
+[[obstacles]]
+name = "passage-left"
+kind = "box"
+min = [2800.0, 252.5]
+max = [3200.0, 552.5]
+known = false
+
+[[obstacles]]
+name = "passage-right"
+kind = "box"
+min = [2800.0, -552.5]
+max = [3200.0, -252.5]
+known = false
+"""
+
+
+def test_a_closed_passage_is_gone_round_by_a_detour(tmp_path: Path, sim_factory,
+                                                    daemons) -> None:
+    world = tmp_path / "closed.toml"
+    world.write_text(CLOSED_PASSAGE)
+    sim, truth_path = sim_factory(world)
+    _run_until_done(tmp_path, daemons, world, sim.url)
+    sim.stop()
+    truth = read_truth(truth_path)
+    assert _contacts(truth) == []
+    assert truth[-1]["x_mm"] == pytest.approx(6000.0, abs=250.0)
+    assert truth[-1]["y_mm"] == pytest.approx(0.0, abs=250.0)
+    # It went round, not through: beside the boxes the body's centre was out wide.
+    beside = [s for s in truth if 2800.0 <= float(s["x_mm"]) <= 3200.0]  # type: ignore[arg-type]
+    assert beside and min(abs(float(s["y_mm"])) for s in beside) > 552.5  # type: ignore[arg-type]
+    cycles = read_cycles(only_log(tmp_path / "logs"))
+    detours = [c["detour"] for c in cycles if c.get("detour")]
+    assert any(str(d).startswith("blocked on the path: detour of") for d in detours), detours
+    assert cycles[-1]["mode"] == "done"

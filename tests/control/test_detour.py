@@ -1,0 +1,103 @@
+"""A detour off a blocked reference: around the sensed points, back on the path beyond them."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pioneer_bridge.control.config import load_controller_config
+from pioneer_bridge.control.detour import Detour, DetourSettings, detour_planner, plan_detour
+from pioneer_bridge.control.trajectory import line_trajectory
+from sim.geometry import Box
+
+CONFIG = load_controller_config("default")
+REFERENCE = line_trajectory((0.0, 0.0), (6000.0, 0.0), 20.0)
+
+
+def _passage_points(room_mm: float) -> np.ndarray:
+    """What a sonar memory holds of a passage at x 2800-3200 leaving ``room_mm`` beside a
+    P2-DE's 425 mm body on each side: its two faces toward the path, every 25 mm."""
+    half_gap = 212.5 + room_mm
+    xs = np.arange(2800.0, 3201.0, 25.0)
+    return np.concatenate([np.column_stack((xs, np.full_like(xs, side * half_gap)))
+                           for side in (1.0, -1.0)])
+
+
+def _clearance(detour: Detour, points: np.ndarray) -> np.ndarray:
+    """Each sample's distance from the nearest point."""
+    t = detour.trajectory
+    return np.min(np.hypot(t.x_mm[:, None] - points[:, 0], t.y_mm[:, None] - points[:, 1]),
+                  axis=1)
+
+
+def test_a_detour_goes_round_a_closed_passage_and_rejoins_the_path_beyond_it() -> None:
+    points = _passage_points(40.0)            # 40 mm a side: closed with a 100 mm margin
+    start = (2300.0, 0.0)
+    found = plan_detour(REFERENCE, 115, start, points, (), CONFIG, "p2de")
+    assert isinstance(found, Detour), found
+    t = found.trajectory
+    assert (t.x_mm[0], t.y_mm[0]) == pytest.approx(start)
+    assert (t.x_mm[-1], t.y_mm[-1]) == pytest.approx((6000.0, 0.0))   # the path's own end
+    # It does not go through the passage: beside the obstacle's x extent it is out wide, at
+    # least the planner's minimum inflation (robot radius 250 + margin 100) plus the points'
+    # own radius from every point, less half a cell.
+    beside = (t.x_mm > 2750.0) & (t.x_mm < 3250.0)
+    assert beside.any() and np.all(np.abs(t.y_mm[beside]) > 252.5 + 300.0)
+    far = np.hypot(t.x_mm - start[0], t.y_mm - start[1]) > DetourSettings().free_start_mm
+    assert _clearance(found, points)[far].min() >= 250.0 + 100.0 + 50.0 - 25.0 * np.sqrt(2.0)
+    # Back on the reference past the rejoin point and the fillet that rounds the corner
+    # there (trajectory.fillet_mm, 300 mm): every sample lies on y = 0.
+    rejoin_x = REFERENCE.x_mm[found.rejoin_index]
+    assert rejoin_x > 3200.0
+    after = t.x_mm > rejoin_x + CONFIG.trajectory.fillet_mm
+    assert after.sum() > 50 and np.abs(t.y_mm[after]).max() < 1.0
+    assert found.sensed_points == len({(int(x // 50), int(y // 50)) for x, y in points})
+
+
+def test_the_rejoin_point_is_clear_of_what_was_sensed() -> None:
+    points = _passage_points(40.0)
+    found = plan_detour(REFERENCE, 115, (2300.0, 0.0), points, (), CONFIG, "p2de")
+    assert isinstance(found, Detour)
+    x = REFERENCE.x_mm[found.rejoin_index]
+    s = DetourSettings()
+    need = 250.0 + CONFIG.planner.margin_mm + s.point_radius_mm + s.rejoin_clear_mm
+    assert np.hypot(points[:, 0] - x, points[:, 1]).min() > need
+    assert x >= 2300.0 + s.rejoin_after_mm - 20.0
+
+
+def test_no_detour_out_of_a_closed_room_says_why() -> None:
+    # The path runs down a known room 1.1 m wide; the passage closes it in the middle.
+    walls = (Box(-600.0, 550.0, 6600.0, 650.0), Box(-600.0, -650.0, 6600.0, -550.0),
+             Box(-600.0, -650.0, -500.0, 650.0), Box(6500.0, -650.0, 6600.0, 650.0))
+    found = plan_detour(REFERENCE, 115, (2300.0, 0.0), _passage_points(40.0), walls, CONFIG,
+                        "p2de")
+    assert isinstance(found, str)
+    assert "no path" in found
+
+
+def test_points_out_of_reach_are_left_out() -> None:
+    points = _passage_points(40.0)
+    found = plan_detour(REFERENCE, 115, (2300.0, 0.0), points, (), CONFIG, "p2de",
+                        DetourSettings(reach_mm=100.0))
+    # Nothing within reach: the plan is the reference itself, straight on to the rejoin point.
+    assert isinstance(found, Detour)
+    assert found.sensed_points == 0
+    assert np.abs(found.trajectory.y_mm).max() < 1.0
+
+
+def test_the_replanner_hands_the_cycle_a_navigator_on_the_detour() -> None:
+    made: list[object] = []
+
+    def make(trajectory: object) -> object:
+        made.append(trajectory)
+        return ("navigator", trajectory)
+
+    replan = detour_planner((), CONFIG, "p2de", make)
+
+    class Pose:
+        x_mm, y_mm, th_rad = 2300.0, 0.0, 0.0
+
+    found = replan(REFERENCE, Pose(), 115, _passage_points(40.0))
+    assert not isinstance(found, str)
+    navigator, detour = found
+    assert navigator == ("navigator", detour.trajectory) and made == [detour.trajectory]
