@@ -330,27 +330,23 @@ def parse_config(data: Mapping[str, Any], file: Path) -> DaemonConfig:
 
 
 def _parse_detour(reader: _Reader) -> DetourRules:
-    """[detour]: when a robot blocked on its path backs off and plans around (docs/daemon.md)."""
+    """[detour]: when a robot blocked on its path backs off and plans around (docs/daemon.md);
+    each key is checked by `DetourRules` itself, as [odometry] is by its class."""
     d = DetourRules()
-    counts: dict[str, int] = {}
-    for key in ("max_detours", "progress_points"):
-        value = reader.data.get(key, getattr(d, key))
-        least = 0 if key == "max_detours" else 1
-        if isinstance(value, bool) or not isinstance(value, int) or value < least:
-            raise reader.fail(key, f"expected an integer >= {least}, got {value!r}")
-        counts[key] = value
-    at_least_zero = {key: reader.number(key, getattr(d, key), positive=False)
-                     for key in ("back_mm", "back_max_s")}
-    for key, value in at_least_zero.items():
-        if value < 0.0:
-            raise reader.fail(key, f"must be >= 0, got {value!r}")
-    return DetourRules(enabled=reader.boolean("enabled", d.enabled),
-                       after_s=reader.number("after_s", d.after_s),
-                       max_detours=counts["max_detours"],
-                       progress_points=counts["progress_points"],
-                       back_mm=at_least_zero["back_mm"],
-                       back_mm_s=reader.number("back_mm_s", d.back_mm_s),
-                       back_max_s=at_least_zero["back_max_s"])
+    values: dict[str, Any] = {"enabled": reader.boolean("enabled", d.enabled)}
+    for f in fields(DetourRules):
+        key = f.name
+        if key == "enabled" or key not in reader.data:
+            continue
+        if isinstance(getattr(d, key), int):
+            values[key] = reader.data[key]  # DetourRules says what an integer key must be
+        else:
+            values[key] = reader.number(key, getattr(d, key), positive=False)
+        try:
+            DetourRules(**{key: values[key]})
+        except ValueError as exc:
+            raise reader.fail(key, str(exc).removeprefix(f"DetourRules.{key}: ")) from None
+    return DetourRules(**values)
 
 
 def _parse_envelope(table: Mapping[str, Any], where: str) -> EnvelopeConfig:

@@ -20,9 +20,10 @@ holds, each taken as a small obstacle of radius ``point_radius_mm``:
    point on (every ``stride``-th sample, so that the fillets have room), filleted and sampled
    as any planned path.
 
-A planning failure gives None, with the reason: the robot keeps standing, the caller may try
-again later. The envelope still has the last word on every command, along a detour as
-anywhere.
+When the corner at the rejoin point cannot be rounded within the path's turn limit, the
+rejoin point moves 0.5 m, then 1 m, farther on. A planning failure gives its reason (a string)
+instead of a detour: the robot keeps standing, and the caller may try again later. The
+envelope still has the last word on every command, along a detour as anywhere.
 """
 
 from __future__ import annotations
@@ -76,8 +77,6 @@ class Detour:
 @dataclass(frozen=True, slots=True)
 class _Start:
     model: str
-    x_mm: float
-    y_mm: float
 
 
 @dataclass(frozen=True, slots=True)
@@ -112,15 +111,12 @@ def _rejoin_index(reference: Trajectory, i_from: int, sensed: FloatArray,
                   clear_mm: float, after_mm: float) -> int:
     """The first sample ``after_mm`` along the path past ``i_from`` that is ``clear_mm`` from
     every sensed point; the last sample if none is."""
-    xs, ys = reference.x_mm, reference.y_mm
-    along = np.concatenate(([0.0], np.cumsum(np.hypot(np.diff(xs), np.diff(ys)))))
+    along = reference.arc_mm()
     start = int(np.searchsorted(along, along[i_from] + after_mm))
     if start >= reference.n or not sensed.shape[0]:
         return min(start, reference.n)
-    cand_x, cand_y = xs[start:], ys[start:]
-    nearest = np.full(cand_x.shape[0], np.inf)
-    for x, y in sensed:  # a few hundred points at most, samples along a few metres
-        nearest = np.minimum(nearest, np.hypot(cand_x - x, cand_y - y))
+    nearest = np.hypot(reference.x_mm[start:, None] - sensed[:, 0],
+                       reference.y_mm[start:, None] - sensed[:, 1]).min(axis=1)
     clear = np.flatnonzero(nearest > clear_mm)
     return reference.n if not clear.shape[0] else start + int(clear[0])
 
@@ -167,23 +163,21 @@ def plan_detour(reference: Trajectory, i_from: int, start_xy: tuple[float, float
                            minimum + s.point_radius_mm + s.rejoin_clear_mm, s.rejoin_after_mm)
     obstacles = tuple(_Obstacle(shape) for shape in known_shapes) + tuple(
         _Obstacle(Circle(float(x), float(y), s.point_radius_mm)) for x, y in sensed)
-    world = _PlanningMap(_Start(model, start_xy[0], start_xy[1]), obstacles)
+    world = _PlanningMap(_Start(model), obstacles)
     reason = ""
     # A rejoin corner too sharp to round within the path's turn limit: rejoin farther on.
     for extra_mm in (0.0, 500.0, 1000.0):
         j = min(reference.n, rejoin + round(extra_mm / reference.spacing_mm))
         found = _plan_to(reference, j, start_xy, world, config, s)
         if not isinstance(found, str):
-            break
+            planned, trajectory = found
+            length = float(sum(math.hypot(b[0] - a[0], b[1] - a[1])
+                               for a, b in zip(planned[:-1], planned[1:], strict=True)))
+            return Detour(trajectory, int(sensed.shape[0]), j, length)
         reason = found
         if j == reference.n:
-            return reason
-    else:
-        return reason
-    planned, trajectory = found
-    length = float(sum(math.hypot(b[0] - a[0], b[1] - a[1])
-                       for a, b in zip(planned[:-1], planned[1:], strict=True)))
-    return Detour(trajectory, int(sensed.shape[0]), j, length)
+            break
+    return reason
 
 
 def detour_planner(known_shapes: Sequence[Any], config: ControllerConfig, model: str,

@@ -33,9 +33,12 @@ minimum inflation, robot radius + ``margin_mm``, and the robot will make avoidan
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
 import math
 from typing import Any
+
+import numpy as np
 
 from pioneer_bridge.control.config import ControllerConfig
 from pioneer_bridge.control.grid import Grid, line_of_sight, occupancy_grid
@@ -190,10 +193,6 @@ def planning_grid(
 
 def _freed(grid: Grid, centre: Point, radius_mm: float) -> Grid:
     """``grid`` with every cell whose centre lies within ``radius_mm`` of ``centre`` free."""
-    import dataclasses
-
-    import numpy as np
-
     nx, ny = grid.blocked.shape
     xs = grid.x0_mm + (np.arange(nx) + 0.5) * grid.cell_mm
     ys = grid.y0_mm + (np.arange(ny) + 0.5) * grid.cell_mm

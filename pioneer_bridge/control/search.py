@@ -94,9 +94,7 @@ class ClosestPointSearch:
         self.driven_mm = 0.0
         self._last_xy: tuple[float, float] | None = None
         # The arc length from G_0 to each G_i (for the progress bound).
-        self._arc_mm = np.concatenate(
-            [[0.0], np.cumsum(np.hypot(np.diff(trajectory.x_mm), np.diff(trajectory.y_mm)))]
-        )
+        self._arc_mm = trajectory.arc_mm()
 
     def _global(self, x: float, y: float, first: int, last: int | None = None) -> int:
         t = self.trajectory

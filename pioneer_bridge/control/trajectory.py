@@ -66,6 +66,11 @@ class Trajectory:
             for x, y, a in zip(self.x_mm, self.y_mm, self.alpha_rad, strict=True)
         ]
 
+    def arc_mm(self) -> FloatArray:
+        """The arc length of the sampled polyline from G_0 to each G_i, shape (N + 1,)."""
+        steps = np.hypot(np.diff(self.x_mm), np.diff(self.y_mm))
+        return np.concatenate([[0.0], np.cumsum(steps)])
+
     def length_mm(self) -> float:
         """Arc length of the sampled polyline."""
         return float(np.hypot(np.diff(self.x_mm), np.diff(self.y_mm)).sum())

@@ -46,16 +46,17 @@ class DetourRules:
     back_max_s: float = 10.0
 
     def __post_init__(self) -> None:
-        if not self.after_s > 0.0:
-            raise ValueError(f"DetourRules.after_s: must be > 0, got {self.after_s!r}")
-        if self.max_detours < 0:
-            raise ValueError(f"DetourRules.max_detours: must be >= 0, got {self.max_detours!r}")
-        for name in ("back_mm", "back_mm_s", "back_max_s"):
-            if not getattr(self, name) >= 0.0:
-                raise ValueError(f"DetourRules.{name}: must be >= 0, got {getattr(self, name)!r}")
-        if self.progress_points < 1:
-            raise ValueError("DetourRules.progress_points: must be >= 1, got "
-                             f"{self.progress_points!r}")
+        # key -> (least value, whether it may be equal to it); integers must be integers
+        rules = {"after_s": (0.0, False), "back_mm": (0.0, True), "back_mm_s": (0.0, False),
+                 "back_max_s": (0.0, True), "max_detours": (0, True), "progress_points": (1, True)}
+        for name, (least, equal_ok) in rules.items():
+            value = getattr(self, name)
+            if isinstance(least, int) and (isinstance(value, bool) or not isinstance(value, int)):
+                raise ValueError(f"DetourRules.{name}: expected an integer >= {least}, "
+                                 f"got {value!r}")
+            if not (value > least or (equal_ok and value == least)):
+                raise ValueError(f"DetourRules.{name}: must be {'>=' if equal_ok else '>'} "
+                                 f"{least:g}, got {value!r}")
 
 
 class BlockedWatch:
