@@ -35,6 +35,7 @@ from pioneer_bridge.bench.suites import (
     user_suite,
 )
 from pioneer_bridge.config import load_config
+from pioneer_bridge.cycle.blocked import DetourRules
 from pioneer_bridge.envelope import EnvelopeConfig, non_default
 
 
@@ -92,6 +93,16 @@ def envelope_config(args: argparse.Namespace) -> EnvelopeConfig:
     return load_config(Path(path), explicit=True).envelope
 
 
+def detour_rules(args: argparse.Namespace) -> DetourRules:
+    """The detour rules every run uses: the daemon's defaults, or the ``[detour]`` table of the
+    file ``--envelope`` names; ``--no-detours`` turns them off either way."""
+    path = getattr(args, "envelope", None)
+    rules = DetourRules() if path is None else load_config(Path(path), explicit=True).detour
+    if getattr(args, "no_detours", False):
+        rules = dataclasses.replace(rules, enabled=False)
+    return rules
+
+
 def main(args: argparse.Namespace) -> int:
     """Run the benchmark (see the module docstring for exit codes)."""
     out_dir = Path(args.out)
@@ -104,6 +115,7 @@ def main(args: argparse.Namespace) -> int:
         controllers = parse_controllers(args.controllers)
         link = link_model(args)
         envelope = envelope_config(args)
+        detour = detour_rules(args)
         out_dir.mkdir(parents=True, exist_ok=True)
         scenarios = choose_scenarios(args, out_dir)
     except (ValueError, FileNotFoundError) as exc:
@@ -118,7 +130,7 @@ def main(args: argparse.Namespace) -> int:
         from pioneer_bridge.bench.hil import run_hil
 
         results = run_hil(scenarios, controllers, out_dir, speed=args.speed, plot=args.plots,
-                          fault=args.faults, envelope=envelope)
+                          fault=args.faults, envelope=envelope, detour=detour)
     else:
         jobs = [
             Job(
@@ -132,6 +144,7 @@ def main(args: argparse.Namespace) -> int:
                 sonar_cones=args.sonar_cones,
                 link=link,
                 envelope=envelope,
+                detour=detour,
             )
             for i, sc in enumerate(scenarios)
             for j, name in enumerate(controllers)
@@ -148,6 +161,8 @@ def main(args: argparse.Namespace) -> int:
     changed = non_default(envelope)
     if changed:
         print("envelope settings: " + ", ".join(f"{k} = {v}" for k, v in changed.items()))
+    if detour.changed():
+        print("detour settings: " + ", ".join(f"{k} = {v}" for k, v in detour.changed().items()))
     return report(results, out_dir, wall, args)
 
 

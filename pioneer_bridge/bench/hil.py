@@ -52,12 +52,15 @@ from pioneer_bridge.bench.pool import Progress
 from pioneer_bridge.bench.runner import CYCLE_S, reference_array, time_limit_for
 from pioneer_bridge.bench.suites import Scenario
 from pioneer_bridge.bench.tune import toml_text
+from pioneer_bridge.cycle.blocked import DetourRules
 from pioneer_bridge.envelope import EnvelopeConfig, non_default
 from pioneer_bridge.processes import start_bridge, start_sim, stop_process
 from sim.world import load_world
 
 #: The envelope the daemon runs with when its configuration file has no [envelope] table.
 DAEMON_ENVELOPE = EnvelopeConfig()
+#: The detour rules the daemon runs with when its configuration file has no [detour] table.
+DAEMON_DETOURS = DetourRules()
 
 
 class HilError(RuntimeError):
@@ -75,12 +78,12 @@ class HilRun:
     wall_s: float
 
 
-def daemon_config(envelope: EnvelopeConfig) -> str:
+def daemon_config(envelope: EnvelopeConfig, detour: DetourRules = DAEMON_DETOURS) -> str:
     """The daemon's configuration file for a run: its defaults, whatever the machine has
-    installed, but for the envelope bench was given."""
-    changed = non_default(envelope)
-    return toml_text({"envelope": changed} if changed else {},
-                     ["pioneer-bridge bench --hil: daemon defaults"])
+    installed, but for the envelope and the detour rules bench was given."""
+    tables = {name: changed for name, changed in
+              (("envelope", non_default(envelope)), ("detour", detour.changed())) if changed}
+    return toml_text(tables, ["pioneer-bridge bench --hil: daemon defaults"])
 
 
 def run_processes(
@@ -91,6 +94,7 @@ def run_processes(
     limit_s: float,
     fault: str = "",
     envelope: EnvelopeConfig = DAEMON_ENVELOPE,
+    detour: DetourRules = DAEMON_DETOURS,
 ) -> HilRun:
     """Start the emulator and the daemon, wait for the daemon to finish, collect the logs."""
     truth = out_stem.with_suffix(".truth.mcap")
@@ -101,7 +105,7 @@ def run_processes(
                         stderr_path=Path(tmp) / "sim.log")
         try:
             config = Path(tmp) / "bench-config.toml"
-            config.write_text(daemon_config(envelope), encoding="utf-8")
+            config.write_text(daemon_config(envelope, detour), encoding="utf-8")
             err_path = Path(tmp) / "daemon.log"
             daemon = start_bridge(
                 ["run", "--config", str(config), "--connect", sim.url, "--world",
@@ -184,6 +188,7 @@ def run_hil_one(
     index: int,
     fault: str = "",
     envelope: EnvelopeConfig = DAEMON_ENVELOPE,
+    detour: DetourRules = DAEMON_DETOURS,
 ) -> JobResult:
     """One scenario with one fuzzy controller through real bytes."""
     t0 = time.perf_counter()
@@ -192,11 +197,11 @@ def run_hil_one(
     limit_s = time_limit_for(reference)
     stem = out_dir / f"{scenario.name}-{output_label(controller)}"
     run = run_processes(scenario.world_path, config_name_of(controller), stem, speed, limit_s,
-                        fault=fault, envelope=envelope)
+                        fault=fault, envelope=envelope, detour=detour)
     cycles = read_topic(run.daemon_log, "/pioneer/cycle")
     logged_ref = read_topic(run.daemon_log, "/pioneer/reference")
-    if logged_ref:  # the reference the daemon actually followed
-        reference = np.asarray(logged_ref[-1]["points"], dtype=float)
+    if logged_ref:  # the path the daemon was given (its detours are logged after it), as the
+        reference = np.asarray(logged_ref[0]["points"], dtype=float)  # in-process runs measure
     trace = trace_from_cycles(cycles)
     metrics = compute_metrics(
         trace, reference, world.obstacles, time_limit_s=limit_s, body=body_of(world)
@@ -235,6 +240,7 @@ def run_hil_one(
         str(run.daemon_log),
         png,
         interventions=count_interventions(cycles),
+        detours=max(len(logged_ref) - 1, 0),
     )
 
 
@@ -246,6 +252,7 @@ def run_hil(
     plot: str = "all",
     fault: str = "",
     envelope: EnvelopeConfig = DAEMON_ENVELOPE,
+    detour: DetourRules = DAEMON_DETOURS,
 ) -> list[JobResult]:
     """Every scenario with every fuzzy controller, one HIL run at a time."""
     fuzzy = [c for c in controllers if c != "pure-pursuit"]
@@ -262,7 +269,7 @@ def run_hil(
         t0 = time.perf_counter()
         try:
             results.append(run_hil_one(scenario, controller, out_dir, speed, plot, i,
-                                       fault=fault, envelope=envelope))
+                                       fault=fault, envelope=envelope, detour=detour))
         except Exception as exc:  # one broken run must not end the suite
             results.append(
                 JobResult(

@@ -35,6 +35,7 @@ from pioneer_bridge.bench.runner import (
     run_batch,
 )
 from pioneer_bridge.control.trajectory import Trajectory
+from pioneer_bridge.cycle.blocked import DetourRules
 from pioneer_bridge.envelope import EnvelopeConfig
 from pioneer_bridge.logs.record import CycleRecord
 from sim.world import World, load_world
@@ -57,6 +58,7 @@ class Job:
     sonar_cones: bool = False
     link: LinkModel = LinkModel()
     envelope: EnvelopeConfig = EnvelopeConfig()  # the daemon's defaults unless bench is told
+    detour: DetourRules = DetourRules()  # likewise
 
 
 @dataclass(frozen=True, slots=True)
@@ -75,6 +77,8 @@ class JobResult:
     error: str | None = None
     #: cycles in which the envelope changed the command (slowed, turn limited, stopped)
     interventions: int | None = None
+    #: detours the robot was sent on (new references after the one it was given)
+    detours: int | None = None
 
 
 def failed_row(scenario: str, controller: str) -> dict[str, Any]:
@@ -127,6 +131,7 @@ def _episode(job: Job) -> Episode:
         record_cycles=True,  # the envelope's interventions are counted from them
         link=job.link,
         envelope=job.envelope,
+        detour=job.detour,
     )
     return Episode(world, navigator, trajectory, options,
                    replanner=make_replanner(job.controller, world))
@@ -169,6 +174,7 @@ def _finish(job: Job, episode: Episode, outcome: RunOutcome, wall_s: float) -> J
         log_path,
         png_path,
         interventions=count_interventions(outcome.records),
+        detours=len(outcome.detours),
     )
 
 

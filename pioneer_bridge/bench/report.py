@@ -255,7 +255,8 @@ def envelope_lines(results: Sequence[Any]) -> list[str]:
 
 
 def write_details(path: Path, results: Sequence[Any]) -> Path:
-    """DIR/details.json: per run, what results.json leaves out (end reason, rejoined, files)."""
+    """DIR/details.json: per run, what results.json leaves out (end reason, rejoined, detours,
+    files)."""
     out = []
     for r in results:
         m = r.metrics
@@ -275,6 +276,7 @@ def write_details(path: Path, results: Sequence[Any]) -> Path:
                 if m is None
                 else _finite_or_none(m.mean_abs_accel_mm_s2),
                 "envelope_interventions": r.interventions,
+                "detours": r.detours,
                 "log": r.log_path,
                 "figure": r.png_path,
             }

@@ -41,6 +41,7 @@ from pioneer_bridge.bench.metrics import RunTrace
 from pioneer_bridge.config import Limits, Safety, StartPose
 from pioneer_bridge.control.trajectory import Trajectory
 from pioneer_bridge.control.types import NavInput, NavOutput
+from pioneer_bridge.cycle.blocked import DetourRules
 from pioneer_bridge.cycle.ending import EndingRules, RunEnding
 from pioneer_bridge.cycle.loop import ControlLoop, CycleOutput, Navigating, Replanner
 from pioneer_bridge.envelope import Envelope, EnvelopeConfig
@@ -66,6 +67,7 @@ class RunOptions:
     limits: Limits = Limits()  # the daemon's defaults
     safety: Safety = Safety()
     envelope: EnvelopeConfig = EnvelopeConfig()  # the daemon's default: on
+    detour: DetourRules = DetourRules()  # the daemon's default: on
     seed: int = 0
     record_cycles: bool = True
     keep_sips: bool = False  # keep every SIP the cycle saw, its time and latency (for a replay)
@@ -141,6 +143,7 @@ class Episode:
             envelope=Envelope(params, opts.envelope, world.known_shapes()),
             reference=trajectory,
             replanner=replanner,
+            detour_rules=opts.detour,
         )
         self.loop.session_started(0.0)
         self.ending = RunEnding(dataclasses.replace(opts.ending, time_limit_s=self.limit_s))

@@ -75,9 +75,15 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--envelope",
         default=None,
         metavar="FILE",
-        help="a daemon configuration file (as run --config reads it) whose [envelope] table "
-        "sets the safety envelope for every run; keys it leaves out keep their defaults, its "
-        "other tables are not used",
+        help="a daemon configuration file (as run --config reads it) whose [envelope] and "
+        "[detour] tables set the safety envelope and the detours for every run; keys it leaves "
+        "out keep their defaults, its other tables are not used",
+    )
+    parser.add_argument(
+        "--no-detours",
+        action="store_true",
+        help="a robot blocked on its path is never sent round (the daemon's [detour] enabled = "
+        "false; its default is on)",
     )
     parser.add_argument(
         "--hil",

@@ -11,8 +11,9 @@ holds, each taken as a small obstacle of radius ``point_radius_mm``:
    ones.
 2. The rejoin point is the first reference sample at least ``rejoin_after_mm`` along the path
    past the robot's closest sample whose distance from every sensed point exceeds the
-   planner's minimum inflation (robot radius + ``planner.margin_mm``) by ``rejoin_clear_mm``;
-   the end of the path if none is.
+   planner's minimum inflation (robot radius + ``planner.margin_mm``) by ``rejoin_clear_mm``,
+   and whose distance from every known obstacle exceeds that inflation by a grid cell (the
+   planner refuses a goal within it); the end of the path if none is.
 3. The planner (`pioneer_bridge.control.planner.plan_path`) plans from the robot to the
    rejoin point, with the cells within ``free_start_mm`` of the robot counted free: the robot
    stands within the inflation of what blocks it, and must be let out of there.
@@ -107,18 +108,28 @@ def _thinned(points: FloatArray, origin: tuple[float, float], reach_mm: float,
     return np.asarray(near[np.sort(first)], dtype=np.float64)
 
 
-def _rejoin_index(reference: Trajectory, i_from: int, sensed: FloatArray,
-                  clear_mm: float, after_mm: float) -> int:
+def _rejoin_index(reference: Trajectory, i_from: int, sensed: FloatArray, clear_mm: float,
+                  after_mm: float, known_shapes: Sequence[Any] = (),
+                  known_clear_mm: float = 0.0) -> int:
     """The first sample ``after_mm`` along the path past ``i_from`` that is ``clear_mm`` from
-    every sensed point; the last sample if none is."""
+    every sensed point and ``known_clear_mm`` from every known shape; the last sample if none
+    is."""
+    from sim.geometry import distance_to_shape
+
     along = reference.arc_mm()
     start = int(np.searchsorted(along, along[i_from] + after_mm))
-    if start >= reference.n or not sensed.shape[0]:
-        return min(start, reference.n)
-    nearest = np.hypot(reference.x_mm[start:, None] - sensed[:, 0],
-                       reference.y_mm[start:, None] - sensed[:, 1]).min(axis=1)
-    clear = np.flatnonzero(nearest > clear_mm)
-    return reference.n if not clear.shape[0] else start + int(clear[0])
+    if start >= reference.n:
+        return reference.n
+    candidates = np.arange(start, reference.n + 1)
+    if sensed.shape[0]:
+        nearest = np.hypot(reference.x_mm[start:, None] - sensed[:, 0],
+                           reference.y_mm[start:, None] - sensed[:, 1]).min(axis=1)
+        candidates = candidates[nearest > clear_mm]
+    for k in candidates.tolist():  # in order; most are clear of the known obstacles
+        x, y = float(reference.x_mm[k]), float(reference.y_mm[k])
+        if all(distance_to_shape(shape, x, y) > known_clear_mm for shape in known_shapes):
+            return int(k)
+    return reference.n
 
 
 def _plan_to(reference: Trajectory, rejoin: int, start_xy: tuple[float, float],
@@ -159,8 +170,11 @@ def plan_detour(reference: Trajectory, i_from: int, start_xy: tuple[float, float
     sensed = _thinned(np.asarray(sensed_points, dtype=np.float64).reshape(-1, 2), start_xy,
                       s.reach_mm, s.thin_mm)
     minimum = robot_params(model).radius_mm + config.planner.margin_mm
+    # The planner refuses a goal within its inflation of a known obstacle, and the reference
+    # given may pass nearer than that: such samples are no rejoin point either.
     rejoin = _rejoin_index(reference, max(0, min(i_from, reference.n)), sensed,
-                           minimum + s.point_radius_mm + s.rejoin_clear_mm, s.rejoin_after_mm)
+                           minimum + s.point_radius_mm + s.rejoin_clear_mm, s.rejoin_after_mm,
+                           known_shapes, minimum + config.planner.cell_mm)
     obstacles = tuple(_Obstacle(shape) for shape in known_shapes) + tuple(
         _Obstacle(Circle(float(x), float(y), s.point_radius_mm)) for x, y in sensed)
     world = _PlanningMap(_Start(model), obstacles)

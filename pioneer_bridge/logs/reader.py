@@ -116,8 +116,16 @@ class RunData:
         return DEFAULT_SIP_PERIOD_S
 
     def robot_time_s(self) -> tuple[np.ndarray, str]:
-        """Each cycle's time for a plot's axis, and the axis label that says what it is."""
+        """Each cycle's time for a plot's axis, and the axis label that says what it is.
+
+        The daemon's robot clock (``robot_t_s``: SIP periods, lost SIPs counted) where every
+        record has it; before it was logged, the cycle counter times the SIP period, which
+        leaves lost SIPs out, or the host clock ``t_s`` where that agrees with the counter."""
         n = len(self.cycles)
+        robot = np.array([np.nan if c.robot_t_s is None else c.robot_t_s for c in self.cycles],
+                         dtype=float)
+        if n and np.all(np.isfinite(robot)) and np.all(np.diff(robot) >= 0):
+            return robot, ROBOT_TIME_LABEL
         t_s = np.array([c.t_s for c in self.cycles], dtype=float)
         counter = np.array([c.cycle for c in self.cycles], dtype=float)
         if n < 2:

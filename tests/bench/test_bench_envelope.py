@@ -1,6 +1,6 @@
-"""`bench --envelope FILE`: the [envelope] table of a daemon configuration file reaches every
-run, in-process and in the daemon's configuration for --hil; a bad file is refused with its name
-and what is wrong."""
+"""`bench --envelope FILE`: the [envelope] and [detour] tables of a daemon configuration file
+reach every run, in-process and in the daemon's configuration for --hil, as `--no-detours` does;
+a bad file is refused with its name and what is wrong."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ import pytest
 
 from pioneer_bridge.bench.hil import daemon_config
 from pioneer_bridge.config import parse_config
+from pioneer_bridge.cycle.blocked import DetourRules
 from pioneer_bridge.envelope import EnvelopeConfig
 
 from .test_suite_end_to_end import LINE_WITH_BOX, main  # a line past a box; the bench verb
@@ -50,6 +51,70 @@ def test_the_files_envelope_is_the_one_every_run_uses(tmp_path: Path) -> None:
     wide, _ = _run(tmp_path, "wide", "--envelope",
                    _file(tmp_path, "[envelope]\nmargin_mm = 250\n"))
     assert default["min_clearance_mm"] < 150.0 < 225.0 < wide["min_clearance_mm"]
+
+
+def test_the_detour_rules_come_from_the_file_or_the_switch(tmp_path: Path) -> None:
+    # At a margin of 250 mm the box closes the way past it and the robot is sent round it.
+    wide = "[envelope]\nmargin_mm = 250\n"
+    _, sent_round = _run(tmp_path, "wide", "--envelope", _file(tmp_path, wide))
+    assert sent_round["detours"] >= 1
+    _, switched_off = _run(tmp_path, "wide-no-detours", "--envelope", _file(tmp_path, wide),
+                           "--no-detours")
+    off_in_file = _file(tmp_path, wide + "[detour]\nenabled = false\n", "no-detours.toml")
+    _, off_by_file = _run(tmp_path, "wide-off-in-file", "--envelope", off_in_file)
+    assert switched_off["detours"] == off_by_file["detours"] == 0
+    late = _file(tmp_path, wide + "[detour]\nafter_s = 30.0\n", "late.toml")
+    _, waited = _run(tmp_path, "wide-late", "--envelope", late)
+    assert waited["cycles"] > sent_round["cycles"]  # held at the box 30 s before the detour
+    _, default = _run(tmp_path, "default")
+    assert default["detours"] == 0  # the default margin passes the box
+
+
+@pytest.mark.hil
+def test_a_hil_run_detours_as_told_and_is_measured_against_the_path_given(tmp_path: Path) -> None:
+    from pioneer_bridge.bench.controllers import build_reference
+    from pioneer_bridge.bench.hil import read_topic, trace_from_cycles
+    from pioneer_bridge.bench.metrics import compute_metrics
+    from pioneer_bridge.bench.runner import reference_array, time_limit_for
+    from sim.world import load_world
+
+    # The line past the box, 3 m longer: a free stretch after it, whose error is measured.
+    world = tmp_path / "long-line-box.toml"
+    world.write_text(LINE_WITH_BOX.replace("to = [3000.0, 0.0]", "to = [6000.0, 0.0]"))
+    wide = _file(tmp_path, "[envelope]\nmargin_mm = 250\n")
+
+    def hil(name: str, *extra: str) -> tuple[dict[str, Any], dict[str, Any]]:
+        out = tmp_path / name
+        assert main(["bench", "--world", str(world), "--controllers", "default", "--plots",
+                     "none", "--out", str(out), "--envelope", wide, "--hil", "--speed", "10",
+                     *extra]) == 0
+        return (json.loads((out / "results.json").read_text())[0],
+                json.loads((out / "details.json").read_text())[0])
+
+    row, details = hil("hil")
+    assert details["detours"] >= 1 and row["contacts"] == 0
+    log = tmp_path / "hil" / "long-line-box-default.mcap"
+    references = read_topic(log, "/pioneer/reference")
+    assert len(references) == details["detours"] + 1
+    # The figures are the ones against the world's own path, not against the detour.
+    loaded = load_world(world)
+    given = reference_array(build_reference(loaded, "default"))
+    trace = trace_from_cycles(read_topic(log, "/pioneer/cycle"))
+    expected = compute_metrics(trace, given, loaded.obstacles, time_limit_s=time_limit_for(given))
+    assert expected.rms_mm is not None  # there is a free stretch to measure
+    for key in ("rms_mm", "max_mm", "tracking_error_pct", "rejoin_mm", "completed"):
+        assert row[key] == expected.result_row("long-line-box", "default")[key], key
+    _, off = hil("hil-off", "--no-detours")
+    assert off["detours"] == 0
+
+
+def test_a_bad_detour_table_is_refused_with_its_name_and_the_problem(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = _file(tmp_path, "[detour]\nafter_s = 0\n")
+    assert main(["bench", "--envelope", path, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert path in err and "[detour] after_s" in err
 
 
 def test_a_daemon_configuration_file_gives_its_envelope_and_nothing_else(tmp_path: Path) -> None:
@@ -103,3 +168,8 @@ def test_the_hil_daemon_is_configured_with_the_same_envelope(tmp_path: Path) -> 
         parsed = parse_config(tomllib.loads(text), tmp_path / "bench-config.toml")
         assert parsed.envelope == envelope
     assert "[envelope]" not in daemon_config(EnvelopeConfig())  # the defaults: nothing set
+    for rules in (DetourRules(enabled=False), DetourRules(after_s=6.0, back_mm=300.0)):
+        parsed = parse_config(tomllib.loads(daemon_config(EnvelopeConfig(), rules)),
+                              tmp_path / "bench-config.toml")
+        assert parsed.detour == rules
+    assert "[detour]" not in daemon_config(EnvelopeConfig(), DetourRules())

@@ -8,7 +8,7 @@ import pytest
 from pioneer_bridge.control.config import load_controller_config
 from pioneer_bridge.control.detour import Detour, DetourSettings, detour_planner, plan_detour
 from pioneer_bridge.control.trajectory import line_trajectory
-from sim.geometry import Box
+from sim.geometry import Box, distance_to_shape
 
 CONFIG = load_controller_config("default")
 REFERENCE = line_trajectory((0.0, 0.0), (6000.0, 0.0), 20.0)
@@ -63,6 +63,23 @@ def test_the_rejoin_point_is_clear_of_what_was_sensed() -> None:
     need = 250.0 + CONFIG.planner.margin_mm + s.point_radius_mm + s.rejoin_clear_mm
     assert np.hypot(points[:, 0] - x, points[:, 1]).min() > need
     assert x >= 2300.0 + s.rejoin_after_mm - 20.0
+
+
+def test_the_rejoin_point_is_clear_of_the_known_obstacles_too() -> None:
+    # A known box 300 mm beside the path just past the passage, nearer than the planner's
+    # minimum inflation (robot radius 250 + margin 100), where the first sample clear of the
+    # sensed points lies: the planner refuses a goal there, so the rejoin point is past it.
+    box = Box(3600.0, 300.0, 4200.0, 700.0)
+    found = plan_detour(REFERENCE, 115, (2300.0, 0.0), _passage_points(40.0), (box,), CONFIG,
+                        "p2de")
+    assert isinstance(found, Detour), found
+    x = REFERENCE.x_mm[found.rejoin_index]
+    inflation = 250.0 + CONFIG.planner.margin_mm
+    assert x > 4200.0 and distance_to_shape(box, x, 0.0) > inflation + CONFIG.planner.cell_mm
+    assert distance_to_shape(box, x - 20.0, 0.0) <= inflation + CONFIG.planner.cell_mm
+    without = plan_detour(REFERENCE, 115, (2300.0, 0.0), _passage_points(40.0), (), CONFIG,
+                          "p2de")
+    assert isinstance(without, Detour) and REFERENCE.x_mm[without.rejoin_index] < 4200.0
 
 
 def test_no_detour_out_of_a_closed_room_says_why() -> None:

@@ -39,6 +39,23 @@ def test_progress_or_no_intervention_is_not_blocked() -> None:
     assert _run(waiting, [(100, NONE)] * 200) == []
 
 
+def test_only_a_recent_stop_makes_a_robot_blocked() -> None:
+    # Stopped once on the way into an avoidance, then going round the obstacle for 20 s
+    # without the closest sample moving on: not blocked.
+    passing = BlockedWatch(DetourRules(after_s=5.0, held_within_s=3.0))
+    assert _run(passing, [(100, STOPPED)] * 5 + [(100, NONE)] * 195) == []
+    # At the mouth of a passage: stopped again every 2.5 s (in, stopped, backed off, in again).
+    mouth = BlockedWatch(DetourRules(after_s=5.0, held_within_s=3.0))
+    assert _run(mouth, [(100, STOPPED if k % 25 == 0 else NONE) for k in range(80)]) == [5.0]
+    # Stopped every 4 s (at 0, 4, 8 s): at 5 s the last stop is 1 s old, so it is blocked then,
+    # and again 5 s later (the stop at 8 s is 2 s old).
+    slower = BlockedWatch(DetourRules(after_s=5.0, held_within_s=3.0))
+    steps = [(100, STOPPED if k % 40 == 0 else NONE) for k in range(120)]
+    assert _run(slower, steps) == [5.0, 10.0]
+    # Only stops at most 0.5 s old count: not at 5 s, but at the stop at 8 s.
+    assert _run(BlockedWatch(DetourRules(after_s=5.0, held_within_s=0.5)), steps) == [8.0]
+
+
 def test_requests_are_spaced_and_counted_up_to_max_detours() -> None:
     watch = BlockedWatch(DetourRules(after_s=5.0, max_detours=2))
     assert _run(watch, [(100, STOPPED)] * 300) == [5.0, 10.0]
@@ -51,7 +68,7 @@ def test_off_gives_no_request() -> None:
     assert _run(watch, [(100, STOPPED)] * 100) == []
 
 
-@pytest.mark.parametrize("bad", [{"after_s": 0.0}, {"max_detours": -1},
+@pytest.mark.parametrize("bad", [{"after_s": 0.0}, {"held_within_s": 0.0}, {"max_detours": -1},
                                  {"progress_points": 0}, {"back_mm": -1.0}])
 def test_bad_rules_name_their_field(bad: dict[str, float]) -> None:
     with pytest.raises(ValueError, match=f"DetourRules.{next(iter(bad))}"):

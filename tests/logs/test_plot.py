@@ -258,6 +258,17 @@ def test_the_time_axis_is_robot_time(tmp_path: Path) -> None:
     # A benchmark or a real robot: t_s agrees with the counter, and counts lost SIPs too.
     lost = load_run(write_run(tmp_path / "real.mcap", 30))
     np.testing.assert_allclose(lost.robot_time_s()[0], np.arange(30) * 0.1)
+    # Over a lossy link (one SIP in three lost) the counter misses the lost SIPs; the daemon's
+    # robot clock, where the records have it, counts them.
+    lossy = tmp_path / "lossy.mcap"
+    clock = [0.1 * (i + i // 2) for i in range(30)]
+    with RunLog(lossy, reference=REFERENCE) as log:
+        for i in range(30):
+            log.write_cycle(cycle(i, t_s=clock[i] / 10, robot_t_s=clock[i]),
+                            T0_NS + i * CYCLE_NS // 10)
+    t, label = load_run(lossy).robot_time_s()
+    assert label == ROBOT_TIME_LABEL
+    np.testing.assert_allclose(t, clock)
     # A log without a cycle counter says that its axis may not be robot time.
     old = tmp_path / "old.mcap"
     with RunLog(old) as log:
