@@ -421,6 +421,7 @@ class Daemon:
             decoder = {k: int(v) for k, v in dataclasses.asdict(link.decoder.stats).items()}
             if self.session is not None:
                 decoder["malformed_packets"] = self.session.malformed_packets
+                decoder["overtaken_sips"] = self.session.overtaken_sips
         pose = None
         if loop is not None and loop.cycles:
             pose = PoseStatus(loop.pose.x_mm, loop.pose.y_mm, math.degrees(loop.pose.th_rad))

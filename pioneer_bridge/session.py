@@ -1,8 +1,12 @@
 """One connected session: the link's single reader task, running the control loop per SIP.
 
 The reader waits for bytes with a deadline. Every chunk is time-stamped on arrival
-(`pioneer_bridge.transport`), decoded, and each SIP runs one `ControlLoop` cycle whose commands
-are written at once; the latency from arrival to write is measured there. When no SIP comes:
+(`pioneer_bridge.transport`), and all the chunks at hand are decoded before a cycle runs: the
+newest SIP among them runs one `ControlLoop` cycle whose commands are written at once; the
+latency from arrival to write is measured there. The SIPs before it are dropped, as a lost SIP
+is, and counted (``overtaken_sips``): they queued because the daemon fell behind (a host stall,
+or cycles longer than the SIP period, as against an emulator at 10x), and a cycle on each in
+turn would drive the robot on data older with every cycle. When no SIP comes:
 
 - after ``sip_stale_s`` (300 ms of robot time, at least 100 ms of host time:
   `ControlLoop.sip_stale_host_s`) the robot is told to stop (VEL 0, RVEL 0), once;
@@ -54,6 +58,8 @@ class Session:
         self.on_event = on_event
         self.end_when_done = end_when_done
         self.sips = 0
+        #: SIPs dropped unseen by the cycle, a newer one having arrived before their turn.
+        self.overtaken_sips = 0
         self.malformed_packets = 0
         self.config: ConfigPacket | None = link.config
         # perf_counter_ns -> wall-clock ns, for the MCAP log_time of each SIP's arrival.
@@ -68,10 +74,11 @@ class Session:
         stale_sent = False
         self._last_sip_s = time.monotonic()  # the handshake just heard from the robot
         self.loop.session_started(self._last_sip_s)
-        for body in self.link.pending_bodies:  # frames that arrived with the handshake's tail
-            end = self._handle(body, time.perf_counter_ns())
-            if end is not None:
-                return end
+        # Frames that arrived with the handshake's tail.
+        end = self._handle_frames([(time.perf_counter_ns(), body)
+                                   for body in self.link.pending_bodies])
+        if end is not None:
+            return end
         while True:
             quiet_s = time.monotonic() - self._last_sip_s
             if quiet_s >= self.link_lost_s:
@@ -92,10 +99,12 @@ class Session:
             if not data:
                 return SessionEnd("lost", f"end of stream ({transport.end_cause})")
             sips_before = self.sips
-            for body in decoder.feed(data, time.monotonic()):
-                end = self._handle(body, arrival_ns)
-                if end is not None:
-                    return end
+            frames = [(chunk_ns, body)
+                      for chunk_ns, chunk in [(arrival_ns, data), *transport.read_ready()]
+                      for body in decoder.feed(chunk, time.monotonic())]
+            end = self._handle_frames(frames)
+            if end is not None:
+                return end
             if stale_sent and self.sips > sips_before:
                 stale_sent = False
                 self.on_event("info", "SIPs flowing again")
@@ -104,14 +113,29 @@ class Session:
         """End the session after the current cycle (e.g. an e-stop in an until-done run)."""
         self._end = end
 
-    def _handle(self, body: bytes, arrival_ns: int) -> SessionEnd | None:
-        try:
-            packet = decode_packet(body)
-        except ProtocolError:
-            # Checksum-valid but malformed (e.g. a SIP shorter than its fixed part): drop it
-            # and count it, like a bad checksum (docs/p2os.md §8).
-            self.malformed_packets += 1
-            return None
+    def _handle_frames(self, frames: list[tuple[int, bytes]]) -> SessionEnd | None:
+        """Handle the frames at hand (arrival ns, body) in order; of their SIPs only the newest
+        runs a cycle."""
+        packets: list[tuple[int, object]] = []
+        for arrival_ns, body in frames:
+            try:
+                packets.append((arrival_ns, decode_packet(body)))
+            except ProtocolError:
+                # Checksum-valid but malformed (e.g. a SIP shorter than its fixed part): drop
+                # it and count it, like a bad checksum (docs/p2os.md §8).
+                self.malformed_packets += 1
+        newest_sip = max((i for i, (_ns, p) in enumerate(packets) if isinstance(p, Sip)),
+                         default=-1)
+        for i, (arrival_ns, packet) in enumerate(packets):
+            if isinstance(packet, Sip) and i < newest_sip:
+                self.overtaken_sips += 1
+                continue
+            end = self._handle(packet, arrival_ns)
+            if end is not None:
+                return end
+        return None
+
+    def _handle(self, packet: object, arrival_ns: int) -> SessionEnd | None:
         if isinstance(packet, Sip):
             now_s = time.monotonic()
             self._last_sip_s = now_s

@@ -70,6 +70,18 @@ class Transport:
             return time.perf_counter_ns(), b""
         return item
 
+    def read_ready(self) -> list[tuple[int, bytes]]:
+        """The chunks already received, without waiting; an end of stream among them is kept
+        for the next `read`, which reports it."""
+        chunks: list[tuple[int, bytes]] = []
+        while not self._eof and not self._protocol.queue.empty():
+            item = self._protocol.queue.get_nowait()
+            if item is None:
+                self._eof = True
+                break
+            chunks.append(item)
+        return chunks
+
     def drain_pending(self) -> int:
         """Drop already received bytes (before a resync); returns how many were dropped."""
         dropped = 0

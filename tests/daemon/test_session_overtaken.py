@@ -1,0 +1,69 @@
+"""A daemon that fell behind acts on the newest SIP: the SIPs waiting before it are dropped, as
+lost SIPs are, and counted (a pty, real bytes)."""
+
+import asyncio
+import os
+
+from pioneer_bridge.config import Limits, Safety, StartPose
+from pioneer_bridge.cycle.loop import ControlLoop, CycleOutput
+from pioneer_bridge.latency import LatencyStats
+from pioneer_bridge.link import Link
+from pioneer_bridge.session import Session, SessionEnd
+from pioneer_bridge.transport import open_serial
+from pioneer_bridge.url import SerialUrl
+from protocol import StreamDecoder, robot_params
+from protocol.handshake import RobotIdentity
+from protocol.packets import Sip, SonarReading, encode_packet
+
+
+def _sips(xs_raw: list[int]) -> bytes:
+    return b"".join(encode_packet(Sip(x_raw=x, battery_dv=130,
+                                      sonar=(SonarReading(0, 100 + x),)))
+                    for x in xs_raw)
+
+
+def _run_session(batches: list[bytes]) -> tuple[Session, ControlLoop, list[CycleOutput]]:
+    """Write each batch to the robot's side of a pty at once, a little apart, then close it."""
+    loop = ControlLoop(robot_params("p2de"), start=StartPose(), limits=Limits(),
+                       safety_cfg=Safety(), navigator=None)
+    outputs: list[CycleOutput] = []
+
+    async def scenario() -> tuple[Session, SessionEnd]:
+        master, slave = os.openpty()
+        device = os.ttyname(slave)
+        transport = await open_serial(device, 9600)
+        os.close(slave)
+        link = Link(transport=transport, decoder=StreamDecoder(),
+                    identity=RobotIdentity("sim", "Pioneer", "p2de"), config=None,
+                    url=SerialUrl(device, 9600), baud=9600)
+        session = Session(link, loop, link_lost_s=10.0, latency=LatencyStats(),
+                          on_cycle=lambda out, *_: outputs.append(out),
+                          on_event=lambda *_: None)
+        running = asyncio.create_task(session.run())
+        for batch in batches:
+            os.write(master, batch)
+            await asyncio.sleep(0.2)
+        os.close(master)
+        end = await asyncio.wait_for(running, 5)
+        await link.close(polite=False)
+        return session, end
+
+    session, end = asyncio.run(scenario())
+    assert end.kind == "lost"
+    return session, loop, outputs
+
+
+def test_sips_waiting_behind_a_newer_one_are_dropped() -> None:
+    session, loop, outputs = _run_session([_sips([10, 20, 30])])
+    assert session.sips == 1
+    assert session.overtaken_sips == 2
+    assert loop.cycles == 1 and len(outputs) == 1  # one cycle, on the newest SIP
+    newest = _run_session([_sips([30])])[2][0]
+    assert outputs[0].pose == newest.pose  # its odometry: 30 raw units along x
+
+
+def test_sips_that_come_one_by_one_each_get_a_cycle() -> None:
+    session, loop, outputs = _run_session([_sips([10]), _sips([20]), _sips([30])])
+    assert session.sips == 3
+    assert session.overtaken_sips == 0
+    assert len(outputs) == 3
