@@ -1,4 +1,4 @@
-"""One connected session: the link's single reader task, running the control loop per SIP.
+"""One connected session: the link's single reader task, running the control loop on its SIPs.
 
 The reader waits for bytes with a deadline. Every chunk is time-stamped on arrival
 (`pioneer_bridge.transport`), and all the chunks at hand are decoded before a cycle runs: the
@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from pioneer_bridge.cycle.loop import ControlLoop, CycleOutput
 from pioneer_bridge.latency import LatencyStats
 from pioneer_bridge.link import Link
-from protocol import ConfigPacket, ProtocolError, ResetPacket, Sip, decode_packet
+from protocol import ConfigPacket, ProtocolError, ResetPacket, RobotPacket, Sip, decode_packet
 
 
 @dataclass(frozen=True, slots=True)
@@ -116,7 +116,7 @@ class Session:
     def _handle_frames(self, frames: list[tuple[int, bytes]]) -> SessionEnd | None:
         """Handle the frames at hand (arrival ns, body) in order; of their SIPs only the newest
         runs a cycle."""
-        packets: list[tuple[int, object]] = []
+        packets: list[tuple[int, RobotPacket]] = []
         for arrival_ns, body in frames:
             try:
                 packets.append((arrival_ns, decode_packet(body)))
@@ -135,7 +135,7 @@ class Session:
                 return end
         return None
 
-    def _handle(self, packet: object, arrival_ns: int) -> SessionEnd | None:
+    def _handle(self, packet: RobotPacket, arrival_ns: int) -> SessionEnd | None:
         if isinstance(packet, Sip):
             now_s = time.monotonic()
             self._last_sip_s = now_s

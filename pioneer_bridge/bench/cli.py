@@ -161,8 +161,8 @@ def main(args: argparse.Namespace) -> int:
     changed = non_default(envelope)
     if changed:
         print("envelope settings: " + ", ".join(f"{k} = {v}" for k, v in changed.items()))
-    if detour.changed():
-        print("detour settings: " + ", ".join(f"{k} = {v}" for k, v in detour.changed().items()))
+    if changed_detour := non_default(detour):
+        print("detour settings: " + ", ".join(f"{k} = {v}" for k, v in changed_detour.items()))
     return report(results, out_dir, wall, args)
 
 

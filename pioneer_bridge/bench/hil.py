@@ -82,7 +82,7 @@ def daemon_config(envelope: EnvelopeConfig, detour: DetourRules = DAEMON_DETOURS
     """The daemon's configuration file for a run: its defaults, whatever the machine has
     installed, but for the envelope and the detour rules bench was given."""
     tables = {name: changed for name, changed in
-              (("envelope", non_default(envelope)), ("detour", detour.changed())) if changed}
+              (("envelope", non_default(envelope)), ("detour", non_default(detour))) if changed}
     return toml_text(tables, ["pioneer-bridge bench --hil: daemon defaults"])
 
 
@@ -200,8 +200,8 @@ def run_hil_one(
                         fault=fault, envelope=envelope, detour=detour)
     cycles = read_topic(run.daemon_log, "/pioneer/cycle")
     logged_ref = read_topic(run.daemon_log, "/pioneer/reference")
-    if logged_ref:  # the path the daemon was given (its detours are logged after it), as the
-        reference = np.asarray(logged_ref[0]["points"], dtype=float)  # in-process runs measure
+    if logged_ref:  # measured against the path given, as in-process; detours are logged after it
+        reference = np.asarray(logged_ref[0]["points"], dtype=float)
     trace = trace_from_cycles(cycles)
     metrics = compute_metrics(
         trace, reference, world.obstacles, time_limit_s=limit_s, body=body_of(world)

@@ -24,8 +24,7 @@ The end-of-run rules (`pioneer_bridge.cycle.ending`) give up after ``no_progress
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
-from typing import Any
+from dataclasses import dataclass
 
 from pioneer_bridge.envelope import VerdictKind
 
@@ -68,13 +67,6 @@ class DetourRules:
             if not (value > least or (equal_ok and value == least)):
                 raise ValueError(f"DetourRules.{name}: must be {'>=' if equal_ok else '>'} "
                                  f"{least:g}, got {value!r}")
-
-    def changed(self) -> dict[str, Any]:
-        """The keys that differ from the defaults, with their values: the ``[detour]`` table
-        that reads back as these rules."""
-        default = DetourRules()
-        return {f.name: getattr(self, f.name) for f in fields(self)
-                if getattr(self, f.name) != getattr(default, f.name)}
 
 
 class BlockedWatch:

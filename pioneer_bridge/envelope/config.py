@@ -148,11 +148,11 @@ def _problem(key: str, value: Any) -> str | None:
     return None
 
 
-def non_default(config: EnvelopeConfig) -> dict[str, Any]:
-    """The keys of ``config`` that differ from the defaults, with their values: the
-    ``[envelope]`` table that `parse_envelope` reads back as ``config``."""
-    default = EnvelopeConfig()
-    return {f.name: getattr(config, f.name) for f in fields(EnvelopeConfig)
+def non_default(config: Any) -> dict[str, Any]:
+    """The fields of a settings dataclass (`EnvelopeConfig`, `DetourRules`) that differ from its
+    defaults, with their values: the TOML table that reads back as ``config``."""
+    default = type(config)()
+    return {f.name: getattr(config, f.name) for f in fields(config)
             if getattr(config, f.name) != getattr(default, f.name)}
 
 
