@@ -10,7 +10,6 @@ by `sim.world` (the one loader); trajectories, the planner and the navigator com
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +19,7 @@ from pioneer_bridge.config import DaemonConfig, StartPose
 from pioneer_bridge.cycle.loop import ControlLoop
 from pioneer_bridge.envelope import Envelope
 from pioneer_bridge.errors import ConfigError, PlanError
+from pioneer_bridge.tomltext import toml_value
 from sim.world import (
     CsvPath,
     PathSpec,
@@ -226,25 +226,25 @@ def _load_world(path: Path) -> World:
         raise PlanError(str(exc)) from None
 
 
-def _toml_value(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int | float):
-        if isinstance(value, float) and not math.isfinite(value):
-            raise PlanError(f"{value} is not finite")
-        return repr(value)
-    if isinstance(value, str):
-        return json.dumps(value)  # a JSON string is a valid TOML basic string
-    if isinstance(value, list | tuple):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    raise PlanError(f"unsupported value {value!r}")
+def _shape_line(key: str, value: Any) -> str:
+    """One line of the shape table, refusing what the world loader must not be given."""
+    def finite(v: Any) -> bool:
+        if isinstance(v, list | tuple):
+            return all(finite(x) for x in v)
+        return not isinstance(v, float) or math.isfinite(v)
+    if not finite(value):
+        raise PlanError(f"{key}: {value} is not finite")
+    try:
+        return f"{key} = {toml_value(value)}"
+    except TypeError:
+        raise PlanError(f"{key}: unsupported value {value!r}") from None
 
 
 def _shape_world(shape: dict[str, Any] | Any, source: Path | None) -> World:
     """Parse a configuration's shape `[path]` table with the world loader (one parser)."""
     where = source if source is not None else Path("<configuration>")
     try:
-        lines = [f"{key} = {_toml_value(value)}" for key, value in dict(shape).items()]
+        lines = [_shape_line(key, value) for key, value in dict(shape).items()]
     except PlanError as exc:
         raise PlanError(f"{where}: [path]: {exc}") from None
     try:

@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import copy
 import json
-import math
 import re
 import time
 import tomllib
@@ -53,6 +52,7 @@ from pioneer_bridge.bench.report import format_table, summarize, write_results
 from pioneer_bridge.bench.suites import random_suite
 from pioneer_bridge.control.config import BUILTIN_CONFIGS, _builtin_text, _merge, config_from_dict
 from pioneer_bridge.errors import ConfigError
+from pioneer_bridge.tomltext import toml_key, toml_value
 
 INSTALL_HINT = "pip install 'pioneer-bridge[tune]'"
 DEFAULT_CLEARANCE_MM = 100.0
@@ -132,22 +132,6 @@ def base_document(base: str) -> dict[str, Any]:
     return data
 
 
-def _toml_key(key: str) -> str:
-    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key)
-
-
-def _toml_value(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int | float):
-        return repr(value) if math.isfinite(value) else str(value)
-    if isinstance(value, str):
-        return json.dumps(value)  # JSON's escapes are valid in a TOML basic string
-    if isinstance(value, list):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    raise TypeError(f"cannot write {type(value).__name__} to TOML")
-
-
 def toml_text(doc: dict[str, Any], header: Sequence[str] = ()) -> str:
     """``doc`` (tables of scalars and arrays, as a controller TOML holds) as TOML text."""
     lines = [f"# {h}" if h else "#" for h in header]
@@ -156,10 +140,10 @@ def toml_text(doc: dict[str, Any], header: Sequence[str] = ()) -> str:
         scalars = {k: v for k, v in node.items() if not isinstance(v, dict)}
         if prefix and (scalars or not node):
             lines.extend(["", f"[{prefix}]"])
-        lines.extend(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in scalars.items())
+        lines.extend(f"{toml_key(k)} = {toml_value(v)}" for k, v in scalars.items())
         for k, v in node.items():
             if isinstance(v, dict):
-                table(v, f"{prefix}.{_toml_key(k)}" if prefix else _toml_key(k))
+                table(v, f"{prefix}.{toml_key(k)}" if prefix else toml_key(k))
 
     table(doc, "")
     text = "\n".join(lines) + "\n"

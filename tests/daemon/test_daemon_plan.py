@@ -54,6 +54,14 @@ def test_bad_shape_names_the_configuration_and_key(tmp_path: Path) -> None:
         build_plan(load_config(config, explicit=True))
 
 
+def test_a_non_finite_shape_value_names_the_configuration_and_key(tmp_path: Path) -> None:
+    config = tmp_path / "config.toml"
+    config.write_text('[path]\nkind = "circle"\ncenter = [0.0, inf]\nradius = 1000.0\n')
+    where = r"config\.toml: \[path\]: center: \[0\.0, inf\] is not finite"
+    with pytest.raises(PlanError, match=where):
+        build_plan(load_config(config, explicit=True))
+
+
 def test_csv_path_and_its_errors(tmp_path: Path) -> None:
     csv = tmp_path / "p.csv"
     csv.write_text("x_mm,y_mm\n0,0\n1000,0\n2000,0\n")
