@@ -53,6 +53,11 @@ class EnvelopeConfig:
     #: surface (`pioneer_bridge.envelope.knownmap`): its arc keeps only those rays' points, and
     #: the navigator may leave it out of avoidance; 0: the known map is not used.
     known_echo_mm: float = 80.0
+    #: An echo that the known map does not explain is placed this much (mm) nearer its
+    #: transducer than it read: the sonar's range error. Each new echo replaces the points of
+    #: the last, so a robot that the limiter holds at the margin from a surface gains on it by
+    #: every reading that came out long (5: one standard deviation of the emulator's noise).
+    range_error_mm: float = 5.0
     #: Full angle of the cone (deg) inside which a longer reading clears remembered points:
     #: the central half of the 30° beam, so a neighbour's cone edge does not clear a real point.
     clear_cone_deg: float = 15.0
@@ -110,6 +115,7 @@ _RULES: dict[str, tuple[str, float, bool, float | None]] = {
     "arc_step_mm": ("number", 0.0, False, None),
     "arc_points": ("integer", 1.0, True, None),
     "known_echo_mm": ("number", 0.0, True, None),
+    "range_error_mm": ("number", 0.0, True, None),
     "clear_cone_deg": ("number", 0.0, True, 180.0),
     "clear_mm": ("number", 0.0, True, None),
     "no_echo_keep_mm": ("number", 0.0, True, None),

@@ -21,6 +21,13 @@ stays even when it is that close to the arc's end: the echo says nothing of it, 
 the corner of a box whose side the arc lies on (replacing it too let a rear corner pass a box's
 corner at 83 mm, ``random-1-117``).
 
+Range error. A reading is the range plus the sonar's error, and a new echo's points replace the
+last ones': a robot that the limiter holds at the margin from a surface (creeping round a box in
+avoidance) may gain on it by every reading that came out long, and end nearer than the margin.
+So an echo that the known map does not explain is placed ``range_error_mm`` nearer than it read
+(the arc at range r - e); the reading itself (`LatestReading.range_mm`, what clears and carves)
+keeps r. An explained echo is placed on the known surface, which has no such error.
+
 Carving. Each arc remembers which echo it came from. The echo came from some point of the arc,
 not from all of them: a point of it that another sonar's reading saw through (inside that
 reading's ``carve_cone_deg``, nearer the transducer than its range less ``carve_mm``) is left
@@ -193,6 +200,8 @@ class SonarMemory:
                 explained = bool(on_map.any())
                 if explained:
                     angles, radii = angles[on_map], on_surface
+            if hit and not explained:
+                radii = np.full(angles.shape[0], max(r - self.config.range_error_mm, 0.0))
             if hit:
                 arcs.append((i, np.column_stack((ox + radii * np.cos(angles),
                                                  oy + radii * np.sin(angles)))))

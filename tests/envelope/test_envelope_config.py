@@ -43,6 +43,7 @@ def test_non_default_is_the_table_parse_envelope_reads_back() -> None:
 
 @pytest.mark.parametrize(("key", "value", "problem"), [
     ("margin_mm", -1, "must be >= 0, got -1"),
+    ("range_error_mm", -5, "must be >= 0, got -5"),
     ("memory_s", 0, "must be > 0, got 0"),
     ("memory_points", 2.5, "expected an integer, got 2.5"),
     ("memory_points", 0, "must be >= 1, got 0"),

@@ -69,6 +69,22 @@ def test_an_echo_from_a_known_surface_is_explained_and_its_arc_narrowed() -> Non
     assert np.abs(whole.points[:, 0] - 1000.0).max() > 40.0
 
 
+def test_an_explained_echo_is_placed_on_the_known_surface_without_the_range_error() -> None:
+    r = _face_range(5)
+    exact = _memory(KnownMap([WALL], tolerance_mm=40.0), beam_deg=30.0, range_error_mm=0.0)
+    biased = _memory(KnownMap([WALL], tolerance_mm=40.0), beam_deg=30.0, range_error_mm=20.0)
+    for mem in (exact, biased):
+        mem.observe([(5, r)], ORIGIN, 0.0)
+    assert biased.points.tolist() == exact.points.tolist()
+    # An echo the map does not explain (a box 300 mm nearer) gets the error.
+    near = _memory(KnownMap([WALL], tolerance_mm=40.0), beam_deg=0.0, range_error_mm=20.0)
+    near.observe([(5, r - 300.0)], ORIGIN, 0.0)
+    latest = near.latest[5]
+    assert latest is not None and not latest.explained
+    transducer = np.array([latest.origin_x_mm, latest.origin_y_mm])
+    assert np.hypot(*(near.points[0] - transducer)) == pytest.approx(r - 320.0)
+
+
 @pytest.mark.parametrize("shift_mm", [-300.0, 300.0])
 def test_an_echo_nearer_or_farther_than_the_map_is_not_explained(shift_mm: float) -> None:
     # Nearer: something the map does not know stands in front of the wall. Farther: the sound

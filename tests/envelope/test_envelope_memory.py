@@ -16,9 +16,11 @@ ORIGIN = Pose(0.0, 0.0, 0.0)
 
 
 def _memory(**settings: Any) -> SonarMemory:
-    """A memory that places each echo on its axis only (``beam_deg`` 0), unless told: the rules
-    below are about single points; the arc across the beam has its own tests at the end."""
+    """A memory that places each echo on its axis only (``beam_deg`` 0) and at the range read
+    (``range_error_mm`` 0), unless told: the rules below are about single points; the arc
+    across the beam and the range error have their own tests."""
     settings.setdefault("beam_deg", 0.0)
+    settings.setdefault("range_error_mm", 0.0)
     return SonarMemory(P2DE.sonar_poses, EnvelopeConfig(**settings), max_range_mm=5000.0)
 
 
@@ -39,6 +41,22 @@ def test_a_reading_becomes_a_world_point_on_its_transducers_axis() -> None:
     x = 1000.0 - 27.0 - 1000.0 * math.sin(math.radians(10.0))
     y = -500.0 + 166.0 + 1000.0 * math.cos(math.radians(10.0))
     assert mem.points.tolist() == [pytest.approx([x, y])]
+
+
+def test_an_echo_is_placed_the_range_error_nearer_than_it_read() -> None:
+    mem = _memory(range_error_mm=5.0)
+    mem.observe([(3, 1000.0), (4, 5000.0)], ORIGIN, 0.0)
+    assert mem.points.tolist() == [pytest.approx(_hit(3, 995.0))]
+    latest = mem.latest[3]
+    assert latest is not None and latest.range_mm == 1000.0   # the reading as read
+    # What a reading sees through is judged by the range it read: an echo at 852 mm is placed
+    # at 847, which 1000 less clear_mm (150) clears; 995 less 150 would not.
+    mem.clear()
+    mem.observe([(3, 852.0)], ORIGIN, 0.1)
+    assert mem.points.tolist() == [pytest.approx(_hit(3, 847.0))]
+    mem.observe([(3, 1000.0)], ORIGIN, 0.2)
+    assert mem.points.tolist() == [pytest.approx(_hit(3, 995.0))]
+    assert EnvelopeConfig().range_error_mm == 5.0
 
 
 def test_only_echoes_below_the_maximum_and_within_the_hit_range_are_kept() -> None:
