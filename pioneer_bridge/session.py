@@ -3,10 +3,12 @@
 The reader waits for bytes with a deadline. Every chunk is time-stamped on arrival
 (`pioneer_bridge.transport`), and all the chunks at hand are decoded before a cycle runs: the
 newest SIP among them runs one `ControlLoop` cycle whose commands are written at once; the
-latency from arrival to write is measured there. The SIPs before it are dropped, as a lost SIP
-is, and counted (``overtaken_sips``): they queued because the daemon fell behind (a host stall,
-or cycles longer than the SIP period, as against an emulator at 10x), and a cycle on each in
-turn would drive the robot on data older with every cycle. When no SIP comes:
+latency from arrival to write is measured there. The SIPs before it run no cycle and are
+counted (``overtaken_sips``): they queued because the daemon fell behind (a host stall, or
+cycles longer than the SIP period, as against an emulator at 10x), and a cycle on each in turn
+would drive the robot on data older with every cycle. Their odometry and sonar readings are
+still taken in (`ControlLoop.overtaken`), so no reading is lost; the robot clock counts them as
+lost SIPs. When no SIP comes:
 
 - after ``sip_stale_s`` (300 ms of robot time, at least 100 ms of host time:
   `ControlLoop.sip_stale_host_s`) the robot is told to stop (VEL 0, RVEL 0), once;
@@ -58,7 +60,7 @@ class Session:
         self.on_event = on_event
         self.end_when_done = end_when_done
         self.sips = 0
-        #: SIPs dropped unseen by the cycle, a newer one having arrived before their turn.
+        #: SIPs that ran no cycle, a newer one having arrived before their turn (taken in only).
         self.overtaken_sips = 0
         self.malformed_packets = 0
         self.config: ConfigPacket | None = link.config
@@ -129,6 +131,7 @@ class Session:
         for i, (arrival_ns, packet) in enumerate(packets):
             if isinstance(packet, Sip) and i < newest_sip:
                 self.overtaken_sips += 1
+                self.loop.overtaken(packet, time.monotonic())
                 continue
             end = self._handle(packet, arrival_ns)
             if end is not None:

@@ -297,6 +297,30 @@ class ControlLoop:
         self._quiet_stop_sent = False
         self.cycles += 1
         self.robot_t_s = self.clock.on_sip(now_s)
+        self._take_in(sip, now_s)
+        if self.navigator is None or self.teleop:
+            return None
+        explained = None
+        if self.envelope is not None and self.envelope.memory.known is not None:
+            explained = [r is not None and r.explained
+                         for r in self.envelope.memory.latest[:FRONT_SONARS]]
+        return NavInput(x_mm=self.pose.x_mm, y_mm=self.pose.y_mm, th_rad=self.pose.th_rad,
+                        sonar_mm=self._sonar_mm[:FRONT_SONARS],
+                        v_mm_s=sip_trans_vel_mm_s(sip, self.params),
+                        sonar_explained=explained)
+
+    def overtaken(self, sip: Sip, now_s: float) -> None:
+        """Take in ``sip``'s odometry and sonar readings without a cycle: a newer SIP overtook
+        it while the daemon was behind (`pioneer_bridge.session`). The robot clock does not
+        see it (it counts the gap as lost SIPs); the pose and the sonar table and memory do,
+        so the next cycle places its own readings from this SIP's pose and none is lost."""
+        if self._tracker is None:
+            self.session_started(now_s)
+        self._take_in(sip, now_s)
+
+    def _take_in(self, sip: Sip, now_s: float) -> None:
+        """Pose, sonar table and sonar memory from ``sip``, at the robot time of the last cycle."""
+        assert self._tracker is not None
         fired_at = self.pose  # the readings of this SIP fired since the previous one's pose
         self.pose = self._world_pose(self._tracker.update(sip))
         fresh: list[tuple[int, float]] = []
@@ -311,16 +335,6 @@ class ControlLoop:
             # The readings fired during the last SIP period, from poses between the previous
             # SIP's and this one's: the earlier pose puts an obstacle ahead nearer, not farther.
             self.envelope.observe(fresh, fired_at, self.robot_t_s)
-        if self.navigator is None or self.teleop:
-            return None
-        explained = None
-        if self.envelope is not None and self.envelope.memory.known is not None:
-            explained = [r is not None and r.explained
-                         for r in self.envelope.memory.latest[:FRONT_SONARS]]
-        return NavInput(x_mm=self.pose.x_mm, y_mm=self.pose.y_mm, th_rad=self.pose.th_rad,
-                        sonar_mm=self._sonar_mm[:FRONT_SONARS],
-                        v_mm_s=sip_trans_vel_mm_s(sip, self.params),
-                        sonar_explained=explained)
 
     def decide(self, sip: Sip, now_s: float, nav: NavOutput | None) -> CycleOutput:
         """Second half of a cycle: safety stops, limits and the commands to send."""

@@ -1,11 +1,12 @@
-"""A daemon that fell behind acts on the newest SIP: the SIPs waiting before it are dropped, as
-lost SIPs are, and counted (a pty, real bytes)."""
+"""A daemon that fell behind acts on the newest SIP: the SIPs waiting before it run no cycle and
+are counted, but their odometry and sonar readings are taken in (a pty, real bytes)."""
 
 import asyncio
 import os
 
 from pioneer_bridge.config import Limits, Safety, StartPose
 from pioneer_bridge.cycle.loop import ControlLoop, CycleOutput
+from pioneer_bridge.envelope import Envelope, EnvelopeConfig
 from pioneer_bridge.latency import LatencyStats
 from pioneer_bridge.link import Link
 from pioneer_bridge.session import Session, SessionEnd
@@ -16,16 +17,19 @@ from protocol.handshake import RobotIdentity
 from protocol.packets import Sip, SonarReading, encode_packet
 
 
-def _sips(xs_raw: list[int]) -> bytes:
+def _sips(xs_raw: list[int], sonars: list[int] | None = None) -> bytes:
+    """SIPs at raw x positions, each carrying one reading of sonar ``sonars[k]`` (default 0)."""
+    sonars = sonars or [0] * len(xs_raw)
     return b"".join(encode_packet(Sip(x_raw=x, battery_dv=130,
-                                      sonar=(SonarReading(0, 100 + x),)))
-                    for x in xs_raw)
+                                      sonar=(SonarReading(index, 100 + x),)))
+                    for x, index in zip(xs_raw, sonars, strict=True))
 
 
 def _run_session(batches: list[bytes]) -> tuple[Session, ControlLoop, list[CycleOutput]]:
     """Write each batch to the robot's side of a pty at once, a little apart, then close it."""
-    loop = ControlLoop(robot_params("p2de"), start=StartPose(), limits=Limits(),
-                       safety_cfg=Safety(), navigator=None)
+    params = robot_params("p2de")
+    loop = ControlLoop(params, start=StartPose(), limits=Limits(), safety_cfg=Safety(),
+                       navigator=None, envelope=Envelope(params, EnvelopeConfig(beam_deg=0.0)))
     outputs: list[CycleOutput] = []
 
     async def scenario() -> tuple[Session, SessionEnd]:
@@ -58,8 +62,10 @@ def test_sips_waiting_behind_a_newer_one_are_dropped() -> None:
     assert session.sips == 1
     assert session.overtaken_sips == 2
     assert loop.cycles == 1 and len(outputs) == 1  # one cycle, on the newest SIP
-    newest = _run_session([_sips([30])])[2][0]
-    assert outputs[0].pose == newest.pose  # its odometry: 30 raw units along x
+    # Its pose is the newest SIP's odometry, from the same start as one cycle per SIP gives.
+    one_by_one = _run_session([_sips([10]), _sips([20]), _sips([30])])[2]
+    assert outputs[0].pose == one_by_one[-1].pose
+    assert outputs[0].pose.x_mm > 0.0  # 20 raw units past the first SIP
 
 
 def test_sips_that_come_one_by_one_each_get_a_cycle() -> None:
@@ -67,3 +73,14 @@ def test_sips_that_come_one_by_one_each_get_a_cycle() -> None:
     assert session.sips == 3
     assert session.overtaken_sips == 0
     assert len(outputs) == 3
+
+
+def test_the_readings_of_the_sips_it_drops_are_taken_in() -> None:
+    # Three SIPs at once, each with one echo of a different sonar (0, 3 and 7).
+    session, loop, outputs = _run_session([_sips([10, 20, 30], sonars=[0, 3, 7])])
+    assert session.overtaken_sips == 2 and len(outputs) == 1
+    sonar = loop.front_sonar_mm
+    assert [i for i, r in enumerate(sonar) if r is not None] == [0, 3, 7]
+    assert loop.envelope is not None and len(loop.envelope.memory) == 3  # one point each
+    record = loop.record(outputs[0])
+    assert [i for i, r in enumerate(record.sonar_mm) if r is not None] == [0, 3, 7]
