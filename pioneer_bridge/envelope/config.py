@@ -56,8 +56,8 @@ class EnvelopeConfig:
     #: An echo that the known map does not explain is placed this much (mm) nearer its
     #: transducer than it read: the sonar's range error. Each new echo replaces the points of
     #: the last, so a robot that the limiter holds at the margin from a surface gains on it by
-    #: every reading that came out long (5: one standard deviation of the emulator's noise).
-    range_error_mm: float = 5.0
+    #: every reading that came out long; 0: placed as read (docs/envelope.md, "Range error").
+    range_error_mm: float = 0.0
     #: Full angle of the cone (deg) inside which a longer reading clears remembered points:
     #: the central half of the 30° beam, so a neighbour's cone edge does not clear a real point.
     clear_cone_deg: float = 15.0

@@ -24,9 +24,10 @@ corner at 83 mm, ``random-1-117``).
 Range error. A reading is the range plus the sonar's error, and a new echo's points replace the
 last ones': a robot that the limiter holds at the margin from a surface (creeping round a box in
 avoidance) may gain on it by every reading that came out long, and end nearer than the margin.
-So an echo that the known map does not explain is placed ``range_error_mm`` nearer than it read
-(the arc at range r - e); the reading itself (`LatestReading.range_mm`, what clears and carves)
-keeps r. An explained echo is placed on the known surface, which has no such error.
+An echo that the known map does not explain can be placed ``range_error_mm`` nearer than it
+read (the arc at range r - e; 0 by default, docs/envelope.md has what 5 mm costs); the reading
+itself (`LatestReading.range_mm`, what clears and carves) keeps r. An explained echo is placed
+on the known surface, which has no such error.
 
 Carving. Each arc remembers which echo it came from. The echo came from some point of the arc,
 not from all of them: a point of it that another sonar's reading saw through (inside that

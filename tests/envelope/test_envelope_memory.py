@@ -56,7 +56,7 @@ def test_an_echo_is_placed_the_range_error_nearer_than_it_read() -> None:
     assert mem.points.tolist() == [pytest.approx(_hit(3, 847.0))]
     mem.observe([(3, 1000.0)], ORIGIN, 0.2)
     assert mem.points.tolist() == [pytest.approx(_hit(3, 995.0))]
-    assert EnvelopeConfig().range_error_mm == 5.0
+    assert EnvelopeConfig().range_error_mm == 0.0   # off unless configured
 
 
 def test_only_echoes_below_the_maximum_and_within_the_hit_range_are_kept() -> None:
