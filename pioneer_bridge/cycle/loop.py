@@ -319,7 +319,8 @@ class ControlLoop:
         self._take_in(sip, now_s)
 
     def _take_in(self, sip: Sip, now_s: float) -> None:
-        """Pose, sonar table and sonar memory from ``sip``, at the robot time of the last cycle."""
+        """Pose, sonar table and sonar memory from ``sip``, at the robot clock's time (this
+        cycle's in `observe`, the last cycle's for an overtaken SIP)."""
         assert self._tracker is not None
         fired_at = self.pose  # the readings of this SIP fired since the previous one's pose
         self.pose = self._world_pose(self._tracker.update(sip))
