@@ -128,19 +128,22 @@ class Session:
                 self.malformed_packets += 1
         newest_sip = max((i for i, (_ns, p) in enumerate(packets) if isinstance(p, Sip)),
                          default=-1)
+        # One time for the frames at hand: the readings of the SIPs the newest overtook come in
+        # its cycle, stamped as its own are (their age is 0 there, as the run log's readers
+        # expect of a reading new in a cycle).
+        now_s = time.monotonic()
         for i, (arrival_ns, packet) in enumerate(packets):
             if isinstance(packet, Sip) and i < newest_sip:
                 self.overtaken_sips += 1
-                self.loop.overtaken(packet, time.monotonic())
+                self.loop.overtaken(packet, now_s)
                 continue
-            end = self._handle(packet, arrival_ns)
+            end = self._handle(packet, arrival_ns, now_s)
             if end is not None:
                 return end
         return None
 
-    def _handle(self, packet: RobotPacket, arrival_ns: int) -> SessionEnd | None:
+    def _handle(self, packet: RobotPacket, arrival_ns: int, now_s: float) -> SessionEnd | None:
         if isinstance(packet, Sip):
-            now_s = time.monotonic()
             self._last_sip_s = now_s
             self.sips += 1
             out = self.loop.on_sip(packet, now_s)

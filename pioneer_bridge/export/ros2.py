@@ -17,7 +17,8 @@ Per cycle (`CycleConverter.convert`):
 - ``/sonar_N`` sensor_msgs/msg/Range, frame ``sonar_N``, one topic per transducer (ROS 2 names
   may not have a part that starts with a digit, so not ``/sonar/0``). A reading is written in
   the cycle whose SIP brought it: a SIP carries only the readings completed since the previous
-  SIP (docs/p2os.md §6.3), and the daemon stamps each with its SIP's arrival, so its
+  SIP (docs/p2os.md §6.3), and the daemon stamps each with its SIP's arrival (those of SIPs
+  that a newer one overtook, when it fell behind, with the newer one's), so its
   ``sonar_age_ms`` is 0 in that cycle and at least one cycle period afterwards. A reading
   counts as new when its age is under half the time since the previous cycle (the midpoint of
   the two cases, which leaves room for clock rounding). In the first cycle, or when a log has no
