@@ -194,15 +194,14 @@ class SonarMemory:
             heading = pose.th_rad + math.radians(m.th_deg)
             hit = r < self.max_range_mm and r <= self.config.hit_range_mm
             angles = self._arc_angles(heading, r) if hit else np.zeros(0)
-            radii = np.full(angles.shape[0], r)
+            # An echo the known map explains is placed on the known surface instead (below).
+            radii = np.full(angles.shape[0], max(r - self.config.range_error_mm, 0.0))
             explained = False
             if self.known is not None and hit:
                 on_map, on_surface = self.known.place_echo(ox, oy, angles, r)
                 explained = bool(on_map.any())
                 if explained:
                     angles, radii = angles[on_map], on_surface
-            if hit and not explained:
-                radii = np.full(angles.shape[0], max(r - self.config.range_error_mm, 0.0))
             if hit:
                 arcs.append((i, np.column_stack((ox + radii * np.cos(angles),
                                                  oy + radii * np.sin(angles)))))
