@@ -8,7 +8,8 @@ counted (``overtaken_sips``): they queued because the daemon fell behind (a host
 cycles longer than the SIP period, as against an emulator at 10x), and a cycle on each in turn
 would drive the robot on data older with every cycle. Their odometry and sonar readings are
 still taken in (`ControlLoop.overtaken`), so no reading is lost; the robot clock counts them as
-lost SIPs. When no SIP comes:
+received, and the safety envelope counts the periods they stood for as the host's stall (the
+last command stayed in force that much longer). When no SIP comes:
 
 - after ``sip_stale_s`` (300 ms of robot time, at least 100 ms of host time:
   `ControlLoop.sip_stale_host_s`) the robot is told to stop (VEL 0, RVEL 0), once;

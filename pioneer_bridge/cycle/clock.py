@@ -25,13 +25,29 @@ lossy link some SIPs never arrive. Robot time is therefore counted in SIP period
 - until ``warm_up`` spans have been seen the rate is taken as 1 (the first SIPs of a session
   often arrive in a burst with the handshake's last bytes).
 
+- a daemon that fell behind runs a cycle on the newest of the SIPs at hand only, and the
+  SIPs it overtook are given with it (``received``). While such SIPs are in the window, the
+  intervals between cycles say too little of the period (a host that keeps the daemon busy
+  makes most of them longer than one period), so the period is also counted: the host time
+  the window spans over the SIPs received in it, and the shorter estimate kept (SIPs lost on
+  the link make the count's estimate long, never short).
+
+`host_stall_s` is the longest the host has kept the daemon from its cycles over the last
+``stall_memory_s`` (30 s) of robot time: the periods of the SIPs overtaken before one cycle.
+All that time the last command stayed in force, and the next cycle could not change it; the
+safety envelope holds each command that much longer. A host that stalled once stalls again
+(over real bytes against an emulator at 20x on a 2-core machine, gaps of 0.3-1.5 s of robot
+time came every few seconds), but not on a schedule, so the longest is kept, not a typical one.
+On a real robot, with a cycle of a few ms in a 100 ms period, it stays 0.
+
 `rate` (robot seconds per host second) turns a host-clock latency into robot time: the safety
 envelope's horizons and the end-of-run rules run on robot time.
 
 `sip_wait_s` is how long a command may stay in force before the next SIP lets the cycle change
 it: each interval in the window counts as the number of periods it lasted (rounded, at least
-one), those periods less the SIPs that arrived are the lost ones, and with that share ``p`` of
-SIPs lost, independently, the next SIP has arrived after ``k`` periods in all but ``p**k`` of
+the SIPs received in it), those periods less the SIPs received are the ones lost on the link
+(overtaken SIPs were received: the host's delay is `host_stall_s`), and with that share ``p``
+of SIPs lost, independently, the next SIP has arrived after ``k`` periods in all but ``p**k`` of
 cases; ``k`` is the smallest with ``p**k <= risk``.
 """
 
@@ -53,12 +69,15 @@ class RobotClock:
     """Robot time from SIP arrival times on the host's clock."""
 
     def __init__(self, period_s: float = SIP_PERIOD_S, window: int = 61,
-                 warm_up: int = 10, settle: int = 12) -> None:
+                 warm_up: int = 10, settle: int = 12, stall_memory_s: float = 30.0) -> None:
         self.period_s = period_s
+        self.stall_memory_s = stall_memory_s
+        self._stalls: deque[tuple[float, int]] = deque()  # (robot s, SIPs overtaken)
         self.warm_up = warm_up
         self.settle = max(settle, warm_up + 1)  # enough left to estimate from
         self.robot_s = 0.0
         self._arrivals: deque[float] = deque(maxlen=window + 2)
+        self._received: deque[int] = deque(maxlen=window + 2)  # SIPs with each arrival
         self._period: float | None = None  # the last estimate (bursts are judged against it)
 
     @property
@@ -79,7 +98,19 @@ class RobotClock:
         if min(len(halves), len(apart)) < self.warm_up:
             return self._period  # a window mostly of one burst says nothing new
         period = min(statistics.median(halves), _quantile(apart, 0.35))
+        counted = self._counted_period()
+        if counted is not None:
+            period = min(period, counted)
         return period if period > 0.0 else self._period
+
+    def _counted_period(self) -> float | None:
+        """The window's host time over the SIPs received after its first arrival, when some
+        of them were overtaken (module docstring); else None."""
+        later = list(self._received)[1:]
+        if not any(n > 1 for n in later):
+            return None
+        span = self._arrivals[-1] - self._arrivals[0]
+        return span / sum(later) if span > 0.0 else None
 
     def _slowed_down(self) -> bool:
         """The last ``settle`` intervals are equal and well above the estimate (docstring)."""
@@ -97,9 +128,10 @@ class RobotClock:
         period, a = self._period, self._arrivals
         if period is None or len(a) < 2:
             return 0.0
-        periods = [max(1, round((a[i] - a[i - 1]) / period)) for i in range(1, len(a))]
+        got = list(self._received)
+        periods = [max(got[i], round((a[i] - a[i - 1]) / period)) for i in range(1, len(a))]
         total = sum(periods)
-        return (total - len(periods)) / total
+        return (total - sum(got[1:])) / total
 
     def sip_wait_s(self, risk: float = 0.05) -> float:
         """Robot seconds until the next SIP arrives, exceeded in at most ``risk`` of cases at
@@ -112,22 +144,37 @@ class RobotClock:
         return math.ceil(math.log(risk) / math.log(p) - 1e-9) * self.period_s
 
     @property
+    def host_stall_s(self) -> float:
+        """The longest the host kept the daemon from a cycle lately, in robot seconds (module
+        docstring); 0 when it has kept up."""
+        return max((n for _t, n in self._stalls), default=0) * self.period_s
+
+    @property
     def rate(self) -> float:
         """Robot seconds per host second (1 against a real robot; K against ``--speed K``);
         1 until the warm-up is over."""
         period = self.host_period_s
         return 1.0 if period is None else self.period_s / period
 
-    def on_sip(self, host_s: float) -> float:
-        """A SIP arrived at ``host_s``: the robot time it stands for."""
+    def on_sip(self, host_s: float, received: int = 1) -> float:
+        """A SIP arrived at ``host_s`` (with ``received - 1`` older ones it overtook): the
+        robot time it stands for."""
+        if received < 1:
+            raise ValueError(f"received must be at least 1, not {received}")
         last = self._arrivals[-1] if self._arrivals else None
         rate = self.rate
         self._arrivals.append(host_s)
+        self._received.append(received)
         if last is not None and host_s > last:
             self.robot_s += (host_s - last) * rate
+        if received > 1 and last is not None:  # not the SIPs owed from before the session
+            self._stalls.append((self.robot_s, received - 1))
+        while self._stalls and self._stalls[0][0] < self.robot_s - self.stall_memory_s:
+            self._stalls.popleft()
         if self._slowed_down():
             for _ in range(len(self._arrivals) - (self.settle + 1)):
                 self._arrivals.popleft()
+                self._received.popleft()
             self._period = None  # judge the new intervals by themselves
         self._period = self._estimate()
         return self.robot_s
@@ -135,4 +182,5 @@ class RobotClock:
     def restart(self) -> None:
         """A new session: the gap before it is not robot time the cycle saw (time goes on)."""
         self._arrivals.clear()
+        self._received.clear()
         self._period = None

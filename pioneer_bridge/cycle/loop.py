@@ -143,6 +143,8 @@ class CycleOutput:
     robot_t_s: float
     #: The cycle found the robot blocked and asked for a detour: what it got (None: it did not).
     detour: DetourEvent | None = None
+    #: SIPs that a newer one overtook since the previous cycle (`ControlLoop.overtaken`).
+    overtaken_sips: int = 0
 
 
 @dataclass(frozen=True, slots=True)
@@ -221,6 +223,8 @@ class ControlLoop:
         #: the cycle's own latency (SIP in to commands out) on the host's clock, as the reader
         #: measures it; the envelope counts it in robot time
         self.host_latency_s = 0.0
+        self._overtaken_since_cycle = 0
+        self._overtaken_in_cycle = 0  # before the cycle under way
 
     # -- session boundaries -----------------------------------------------------------------
 
@@ -296,7 +300,8 @@ class ControlLoop:
         self._last_sip_s = now_s
         self._quiet_stop_sent = False
         self.cycles += 1
-        self.robot_t_s = self.clock.on_sip(now_s)
+        self._overtaken_in_cycle, self._overtaken_since_cycle = self._overtaken_since_cycle, 0
+        self.robot_t_s = self.clock.on_sip(now_s, received=1 + self._overtaken_in_cycle)
         self._take_in(sip, now_s)
         if self.navigator is None or self.teleop:
             return None
@@ -311,11 +316,13 @@ class ControlLoop:
 
     def overtaken(self, sip: Sip, now_s: float) -> None:
         """Take in ``sip``'s odometry and sonar readings without a cycle: a newer SIP overtook
-        it while the daemon was behind (`pioneer_bridge.session`). The robot clock does not
-        see it (it counts the gap as lost SIPs); the pose and the sonar table and memory do,
-        so the next cycle places its own readings from this SIP's pose and none is lost."""
+        it while the daemon was behind (`pioneer_bridge.session`). The pose and the sonar
+        table and memory take it in, so the next cycle places its own readings from this
+        SIP's pose and none is lost; the next cycle gives the robot clock the count
+        (received, and the host's stall the envelope's hold counts)."""
         if self._tracker is None:
             self.session_started(now_s)
+        self._overtaken_since_cycle += 1
         self._take_in(sip, now_s)
 
     def _take_in(self, sip: Sip, now_s: float) -> None:
@@ -389,7 +396,7 @@ class ControlLoop:
         return CycleOutput(
             commands=commands, cmd_vel_mm_s=vel, cmd_rvel_deg_s=rvel, pose=self.pose, mode=mode,
             stop=stop, nav=nav, verdict=verdict, sip=sip, now_s=now_s, cycle=self.cycles,
-            robot_t_s=self.robot_t_s, detour=detour)
+            robot_t_s=self.robot_t_s, detour=detour, overtaken_sips=self._overtaken_in_cycle)
 
     def _watch_blocked(self, nav: NavOutput | None, verdict: Verdict | None,
                        stop: Stop | None) -> DetourEvent | None:
@@ -524,6 +531,7 @@ class ControlLoop:
             state_of_charge_pct=None if sip.state_of_charge_pct is None
             else float(sip.state_of_charge_pct),
             cycle_latency_ms=cycle_latency_ms,
+            overtaken_sips=out.overtaken_sips,
             detour=None if out.detour is None else out.detour.text,
         )
 
@@ -573,7 +581,9 @@ class ControlLoop:
         # stop waits ``sip_stale_s``, or `sip_stale_host_s` of host time when that is more
         # robot time: against a fast emulator (at 10x its 100 ms floor is 1 s of the robot's).
         stop_wait_s = max(self.safety_cfg.sip_stale_s, self.sip_stale_host_s * self.clock.rate)
-        hold_s = min(self.clock.sip_wait_s(), stop_wait_s)
+        # A host that keeps the daemon from its cycles keeps that stop from firing too: the
+        # longest it has lately done so comes on top (`RobotClock.host_stall_s`).
+        hold_s = min(self.clock.sip_wait_s(), stop_wait_s) + self.clock.host_stall_s
         return self.envelope.limit(v, w, pose=self.pose, v_meas_mm_s=v_meas,
                                    w_meas_deg_s=w_meas, age_s=age_s, latency_s=latency_s,
                                    in_flight=in_flight, hold_s=hold_s)

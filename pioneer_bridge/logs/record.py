@@ -56,6 +56,7 @@ class CycleRecord:
     battery_v: float | None = None
     state_of_charge_pct: float | None = None  # only robots that report one
     cycle_latency_ms: float | None = None  # SIP arrival to commands written (daemon only)
+    overtaken_sips: int | None = None  # SIPs skipped since the last cycle: the daemon was behind
     detour: str | None = None  # the cycle found the robot blocked: the detour taken, or why none
 
     def as_json(self) -> dict[str, Any]:
@@ -139,6 +140,8 @@ _PROPERTIES: dict[str, dict[str, Any]] = {
     "bumper": {"type": ["string", "null"], "enum": [None, "front", "rear", "both"]},
     "battery_v": _NUM_OR_NULL, "state_of_charge_pct": _NUM_OR_NULL,
     "cycle_latency_ms": _NUM_OR_NULL,
+    "overtaken_sips": {**_INT_OR_NULL,
+                       "description": "SIPs a newer one overtook since the last cycle"},
     "detour": {**_STR_OR_NULL,
                "description": "blocked on the path: the detour planned, or why there is none"},
 }

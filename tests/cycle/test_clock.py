@@ -131,3 +131,66 @@ def test_at_the_stress_suites_loss_a_command_holds_five_periods() -> None:
     # 0.48 ** 5 = 2.5 %, so five periods.
     assert clock.missed_fraction == pytest.approx(0.479, abs=0.002)
     assert clock.sip_wait_s() == pytest.approx(0.5)
+
+
+def _behind(clock: RobotClock, *, count_overtaken: bool, seed: int = 3) -> int:
+    """pioneer-sim --speed 20 (a SIP every 5 ms of host time), read by a daemon whose cycles
+    take 5 to 10 ms, one in ten 10 to 50 ms more (the host gave the CPU to another process):
+    at each cycle the SIPs that came meanwhile are read together, and the newest runs the
+    cycle. Returns the SIPs sent."""
+    rng = np.random.default_rng(seed)
+    period, t, sent = 0.005, 0.0, 0
+    while sent < 2000:
+        t = max(t, sent * period)  # idle: wait for the next SIP
+        came = int(t / period + 1e-9) + 1 - sent  # the SIPs sent by now, not yet read
+        clock.on_sip(t, received=came if count_overtaken else 1)
+        sent += came
+        t += rng.uniform(0.005, 0.010)
+        if rng.random() < 0.1:
+            t += rng.uniform(0.010, 0.050)
+    return sent
+
+
+def test_a_daemon_that_falls_behind_counts_the_sips_it_overtook() -> None:
+    counted, uncounted = RobotClock(), RobotClock()
+    sent = _behind(counted, count_overtaken=True)
+    _behind(uncounted, count_overtaken=False)
+    # Most intervals between cycles are longer than one period: unless the SIPs overtaken
+    # are counted, the period comes out long and robot time slow.
+    assert uncounted.rate < 0.8 * 20.0
+    assert counted.rate == pytest.approx(20.0, rel=0.03)
+    assert counted.robot_s == pytest.approx((sent - 1) * 0.1, rel=0.03)
+    # The longest wait of the last 30 s: a 50 ms stall on top of a 10 ms cycle is 12 SIPs.
+    assert 0.9 <= counted.host_stall_s <= 1.2
+
+
+def test_received_is_at_least_the_sip_itself() -> None:
+    with pytest.raises(ValueError, match="received must be at least 1, not 0"):
+        RobotClock().on_sip(0.0, received=0)
+
+
+def test_the_longest_recent_stall_is_kept_for_thirty_seconds_of_robot_time() -> None:
+    clock, t = RobotClock(), 0.0
+    for _ in range(40):  # 10x
+        t += 0.01
+        clock.on_sip(t)
+    assert clock.host_stall_s == 0.0
+    t += 0.05
+    clock.on_sip(t, received=6)  # five SIPs overtaken
+    t += 0.03
+    clock.on_sip(t, received=3)  # then two
+    assert clock.host_stall_s == pytest.approx(0.5)
+    for _ in range(290):  # 29 s more
+        t += 0.01
+        clock.on_sip(t)
+    assert clock.host_stall_s == pytest.approx(0.5)
+    for _ in range(20):
+        t += 0.01
+        clock.on_sip(t)
+    assert clock.host_stall_s == 0.0
+
+
+def test_sips_owed_from_before_the_session_are_not_a_stall() -> None:
+    clock = RobotClock()
+    clock.on_sip(0.0, received=4)
+    assert clock.host_stall_s == 0.0

@@ -379,6 +379,44 @@ def test_over_a_lossy_link_the_envelope_checks_each_command_until_the_next_sip()
     assert run(set(), host_period_s=0.01) == pytest.approx(0.1)
 
 
+def test_sips_a_newer_one_overtook_make_each_command_hold_longer_for_a_while() -> None:
+    # The host kept the daemon from seven SIPs: the command written before them was in force
+    # seven periods longer than one, and the host may do it again. The hold the envelope
+    # sweeps counts them at once, and for 30 s of robot time.
+    holds: list[float | None] = []
+
+    class Spy(Envelope):
+        def limit(self, *args: Any, **kwargs: Any) -> Any:
+            holds.append(kwargs.get("hold_s"))
+            return super().limit(*args, **kwargs)
+
+    loop = ControlLoop(P2DE, start=ORIGIN, limits=Limits(), safety_cfg=Safety(),
+                       navigator=Scripted(Out(300.0, 0.0)), trajectory_len=11,
+                       envelope=Spy(P2DE))
+    ring = tuple(SonarReading(i, 4000) for i in range(8))
+    sip = Sip(flags=MOTORS_ON, sonar=ring)
+    t = 0.0
+    for _ in range(100):
+        t += 0.01
+        out = loop.on_sip(sip, t)
+    assert holds[-1] == pytest.approx(0.1) and out.overtaken_sips == 0
+    for _ in range(7):
+        t += 0.01
+        loop.overtaken(sip, t)
+    t += 0.01
+    out = loop.on_sip(sip, t)
+    assert out.overtaken_sips == 7 and loop.record(out).overtaken_sips == 7
+    assert holds[-1] == pytest.approx(0.1 + 0.7)
+    for _ in range(280):  # 28 s of robot time at 10x
+        t += 0.01
+        loop.on_sip(sip, t)
+    assert holds[-1] == pytest.approx(0.1 + 0.7)
+    for _ in range(40):
+        t += 0.01
+        loop.on_sip(sip, t)
+    assert holds[-1] == pytest.approx(0.1)
+
+
 def test_the_navigator_is_told_which_readings_the_known_map_explains() -> None:
     # A known wall whose face is 1000 mm ahead of the start; sonar 3 (166, 27 mm, 10° left)
     # meets it at (1000 - 166) / cos 10° along its axis.
