@@ -318,8 +318,9 @@ class ControlLoop:
         """Take in ``sip``'s odometry and sonar readings without a cycle: a newer SIP overtook
         it while the daemon was behind (`pioneer_bridge.session`). The pose and the sonar
         table and memory take it in, so the next cycle places its own readings from this
-        SIP's pose and none is lost; the next cycle gives the robot clock the count
-        (received, and the host's stall the envelope's hold counts)."""
+        SIP's pose and none is lost. The next cycle gives the robot clock their number: they
+        count as received, and the periods they stood for as the host's stall, which
+        lengthens the envelope's hold (`RobotClock.host_stall_s`)."""
         if self._tracker is None:
             self.session_started(now_s)
         self._overtaken_since_cycle += 1
