@@ -4,6 +4,8 @@ are counted, but their odometry and sonar readings are taken in (a pty, real byt
 import asyncio
 import os
 
+import pytest
+
 from pioneer_bridge.config import Limits, Safety, StartPose
 from pioneer_bridge.cycle.loop import ControlLoop, CycleOutput
 from pioneer_bridge.envelope import Envelope, EnvelopeConfig
@@ -84,3 +86,16 @@ def test_the_readings_of_the_sips_it_drops_are_taken_in() -> None:
     assert loop.envelope is not None and len(loop.envelope.memory) == 3  # one point each
     record = loop.record(outputs[0])
     assert [i for i, r in enumerate(record.sonar_mm) if r is not None] == [0, 3, 7]
+
+
+def test_sips_overtaken_after_the_first_cycle_count_as_the_hosts_stall() -> None:
+    # One SIP, then eight at once (the host kept the daemon from seven): the cycle on the
+    # newest records the seven, the robot clock counts them as received, and the envelope's
+    # hold grows by the seven periods they stood for. A burst before the first cycle is the
+    # SIPs owed from before the session, not a stall.
+    session, loop, outputs = _run_session([_sips([10]), _sips(list(range(20, 100, 10)))])
+    assert [out.overtaken_sips for out in outputs] == [0, 7]
+    assert loop.record(outputs[-1]).overtaken_sips == 7
+    assert loop.clock.host_stall_s == pytest.approx(0.7)
+    _, first_burst, _ = _run_session([_sips(list(range(10, 90, 10)))])
+    assert first_burst.clock.host_stall_s == 0.0
