@@ -53,6 +53,7 @@ def test_unit_has_the_required_service_settings() -> None:
     assert "dialout" in one["SupplementaryGroups"].split()
     assert "pioneer-bridge" in one["StateDirectory"].split()
     assert one["ConfigurationDirectory"] == "pioneer-bridge"
+    assert -20 <= int(one["Nice"]) < 0  # the control cycle ahead of the laptop's other work
     assert unit["Install"]["WantedBy"] == ["multi-user.target"]
 
 
