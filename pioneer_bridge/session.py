@@ -69,6 +69,7 @@ class Session:
         self._wall_offset_ns = time.time_ns() - time.perf_counter_ns()
         self._last_sip_s = time.monotonic()
         self._end: SessionEnd | None = None
+        self._stall_told_s = 0.0  # the host's stall last told of (`_tell_stall`)
 
     async def run(self) -> SessionEnd:
         """Read until the link fails (returns ``lost``) or the path is done (``done``)."""
@@ -153,6 +154,7 @@ class Session:
             latency_ms = self.latency.add_s(max(0, time.perf_counter_ns() - arrival_ns) / 1e9)
             self.loop.note_latency(latency_ms / 1000.0)
             self.on_cycle(out, latency_ms, arrival_ns + self._wall_offset_ns)
+            self._tell_stall(out.overtaken_sips)
             if self.end_when_done and out.mode == "done":
                 return SessionEnd("done", "path completed")
             if self._end is not None:
@@ -162,6 +164,19 @@ class Session:
         elif isinstance(packet, ConfigPacket):
             self.config = packet
         return None
+
+    def _tell_stall(self, overtaken: int) -> None:
+        """Warn when the host's stall (`RobotClock.host_stall_s`) reaches a new height: the
+        daemon fell behind its robot, and the envelope now checks each command longer."""
+        clock = self.loop.clock
+        stall_s = clock.host_stall_s
+        if stall_s > self._stall_told_s:
+            self.on_event("warning",
+                          f"the daemon fell behind: {overtaken} SIPs ({stall_s:.1f} s of robot"
+                          f" time) went by without a cycle; each command is checked"
+                          f" {stall_s:.1f} s longer until {clock.stall_memory_s:g} s pass"
+                          " without such a stall")
+        self._stall_told_s = stall_s
 
     def _write(self, data: bytes) -> None:
         # A failed write is logged by the link; the reader sees the end of stream next and

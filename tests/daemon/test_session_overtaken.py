@@ -27,12 +27,16 @@ def _sips(xs_raw: list[int], sonars: list[int] | None = None) -> bytes:
                     for x, index in zip(xs_raw, sonars, strict=True))
 
 
+EVENTS: list[tuple[str, str]] = []  # the last session's events (level, message)
+
+
 def _run_session(batches: list[bytes]) -> tuple[Session, ControlLoop, list[CycleOutput]]:
     """Write each batch to the robot's side of a pty at once, a little apart, then close it."""
     params = robot_params("p2de")
     loop = ControlLoop(params, start=StartPose(), limits=Limits(), safety_cfg=Safety(),
                        navigator=None, envelope=Envelope(params, EnvelopeConfig(beam_deg=0.0)))
     outputs: list[CycleOutput] = []
+    EVENTS.clear()
 
     async def scenario() -> tuple[Session, SessionEnd]:
         master, slave = os.openpty()
@@ -44,7 +48,7 @@ def _run_session(batches: list[bytes]) -> tuple[Session, ControlLoop, list[Cycle
                     url=SerialUrl(device, 9600), baud=9600)
         session = Session(link, loop, link_lost_s=10.0, latency=LatencyStats(),
                           on_cycle=lambda out, *_: outputs.append(out),
-                          on_event=lambda *_: None)
+                          on_event=lambda level, message: EVENTS.append((level, message)))
         running = asyncio.create_task(session.run())
         for batch in batches:
             os.write(master, batch)
@@ -97,5 +101,9 @@ def test_sips_overtaken_after_the_first_cycle_count_as_the_hosts_stall() -> None
     assert [out.overtaken_sips for out in outputs] == [0, 7]
     assert loop.record(outputs[-1]).overtaken_sips == 7
     assert loop.clock.host_stall_s == pytest.approx(0.7)
+    assert ("warning", "the daemon fell behind: 7 SIPs (0.7 s of robot time) went by without"
+            " a cycle; each command is checked 0.7 s longer until 30 s pass without such a"
+            " stall") in EVENTS
     _, first_burst, _ = _run_session([_sips(list(range(10, 90, 10)))])
     assert first_burst.clock.host_stall_s == 0.0
+    assert not any("fell behind" in message for _level, message in EVENTS)
