@@ -348,23 +348,33 @@ def test_the_envelope_sweeps_from_the_speeds_the_robot_converges_on() -> None:
     assert converging_speeds(200.0, -10.0, (0, 0), limits, 0.15) == pytest.approx((155, 0.0))
 
 
+class _HoldSpy(Envelope):
+    """The envelope, keeping the hold of every command it checks."""
+
+    def __init__(self) -> None:
+        super().__init__(P2DE)
+        self.holds: list[float | None] = []
+
+    def limit(self, *args: Any, **kwargs: Any) -> Any:
+        self.holds.append(kwargs.get("hold_s"))
+        return super().limit(*args, **kwargs)
+
+
+def _driving(spy: _HoldSpy) -> tuple[ControlLoop, Sip]:
+    """A loop asked for 300 mm/s straight on, and a SIP whose front ring sees nothing."""
+    loop = ControlLoop(P2DE, start=ORIGIN, limits=Limits(), safety_cfg=Safety(),
+                       navigator=Scripted(Out(300.0, 0.0)), trajectory_len=11, envelope=spy)
+    return loop, Sip(flags=MOTORS_ON, sonar=tuple(SonarReading(i, 4000) for i in range(8)))
+
+
 def test_over_a_lossy_link_the_envelope_checks_each_command_until_the_next_sip() -> None:
-    holds: list[float | None] = []
-
-    class Spy(Envelope):
-        def limit(self, *args: Any, **kwargs: Any) -> Any:
-            holds.append(kwargs.get("hold_s"))
-            return super().limit(*args, **kwargs)
-
     def run(lost: set[int], host_period_s: float = 0.1) -> float | None:
-        loop = ControlLoop(P2DE, start=ORIGIN, limits=Limits(), safety_cfg=Safety(),
-                           navigator=Scripted(Out(300.0, 0.0)), trajectory_len=11,
-                           envelope=Spy(P2DE))
-        ring = tuple(SonarReading(i, 4000) for i in range(8))
+        spy = _HoldSpy()
+        loop, sip = _driving(spy)
         for k in range(200):
             if k not in lost:
-                loop.on_sip(Sip(flags=MOTORS_ON, sonar=ring), k * host_period_s)
-        return holds[-1]
+                loop.on_sip(sip, k * host_period_s)
+        return spy.holds[-1]
 
     assert run(set()) == pytest.approx(0.1)  # a clean link: one SIP period
     # One SIP in three lost: 1/3 ** 3 <= 5 %, so three periods; and the stale-SIP stop
@@ -383,18 +393,9 @@ def test_sips_a_newer_one_overtook_make_each_command_hold_longer_for_a_while() -
     # The host kept the daemon from seven SIPs: the command written before them was in force
     # seven periods longer than one, and the host may do it again. The hold the envelope
     # sweeps counts them at once, and for 30 s of robot time.
-    holds: list[float | None] = []
-
-    class Spy(Envelope):
-        def limit(self, *args: Any, **kwargs: Any) -> Any:
-            holds.append(kwargs.get("hold_s"))
-            return super().limit(*args, **kwargs)
-
-    loop = ControlLoop(P2DE, start=ORIGIN, limits=Limits(), safety_cfg=Safety(),
-                       navigator=Scripted(Out(300.0, 0.0)), trajectory_len=11,
-                       envelope=Spy(P2DE))
-    ring = tuple(SonarReading(i, 4000) for i in range(8))
-    sip = Sip(flags=MOTORS_ON, sonar=ring)
+    spy = _HoldSpy()
+    loop, sip = _driving(spy)
+    holds = spy.holds
     t = 0.0
     for _ in range(100):
         t += 0.01
