@@ -118,6 +118,9 @@ def summarize(cycles: Sequence[dict[str, Any]], reference: Sequence[Sequence[flo
         body.append(f"envelope:         {_interventions(cycles)}")
         body.append(f"cycles:           {len(cycles)} over "
                     f"{_robot_time_s(cycles[-1], speed):.1f} s of robot time")
+        behind = fell_behind(cycles)
+        if behind is not None:
+            body.append(f"fell behind:      {behind}")
     if episodes:
         completed = False
         verdict = f"NO: the robot touched an obstacle {len(episodes)} time(s)"
@@ -134,6 +137,18 @@ def _robot_time_s(cycle: dict[str, Any], speed: float) -> float:
     """The cycle's robot time (the daemon's robot clock; an older log: wall time x speed)."""
     robot = cycle.get("robot_t_s")
     return float(robot) if robot is not None else float(cycle["t_s"]) * speed
+
+
+def fell_behind(cycles: Sequence[dict[str, Any]]) -> str | None:
+    """How often the daemon fell behind its robot: SIPs that a newer one overtook, after the
+    first cycle (before it they are the SIPs owed from before the session); None if never."""
+    runs = [int(c.get("overtaken_sips") or 0) for c in cycles[1:]]
+    runs = [n for n in runs if n > 0]
+    if not runs:
+        return None
+    cycles_word = "cycle" if len(runs) == 1 else "cycles"
+    return (f"{sum(runs)} SIPs overtaken in {len(runs)} {cycles_word}, at most {max(runs)} at once"
+            " (the envelope then checked each command longer, docs/daemon.md)")
 
 
 def _interventions(cycles: Sequence[dict[str, Any]]) -> str:
