@@ -154,7 +154,7 @@ class Session:
             latency_ms = self.latency.add_s(max(0, time.perf_counter_ns() - arrival_ns) / 1e9)
             self.loop.note_latency(latency_ms / 1000.0)
             self.on_cycle(out, latency_ms, arrival_ns + self._wall_offset_ns)
-            self._tell_stall(out.overtaken_sips)
+            self._tell_stall()
             if self.end_when_done and out.mode == "done":
                 return SessionEnd("done", "path completed")
             if self._end is not None:
@@ -165,14 +165,17 @@ class Session:
             self.config = packet
         return None
 
-    def _tell_stall(self, overtaken: int) -> None:
+    def _tell_stall(self) -> None:
         """Warn when the host's stall (`RobotClock.host_stall_s`) reaches a new height: the
-        daemon fell behind its robot, and the envelope now checks each command longer."""
+        daemon fell behind its robot, and the envelope now checks each command longer. (After
+        a reconnect the clock still holds the stalls of the last 30 s, and the new session
+        tells of them once.)"""
         clock = self.loop.clock
         stall_s = clock.host_stall_s
         if stall_s > self._stall_told_s:
+            sips = round(stall_s / clock.period_s)
             self.on_event("warning",
-                          f"the daemon fell behind: {overtaken} SIPs ({stall_s:.1f} s of robot"
+                          f"the daemon fell behind: {sips} SIPs ({stall_s:.1f} s of robot"
                           f" time) went by without a cycle; each command is checked"
                           f" {stall_s:.1f} s longer until {clock.stall_memory_s:g} s pass"
                           " without such a stall")

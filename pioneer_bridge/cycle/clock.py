@@ -106,11 +106,12 @@ class RobotClock:
     def _counted_period(self) -> float | None:
         """The window's host time over the SIPs received after its first arrival, when some
         of them were overtaken (module docstring); else None."""
-        later = list(self._received)[1:]
-        if not any(n > 1 for n in later):
+        received = self._received
+        later = sum(received) - received[0]
+        if later <= len(received) - 1:  # one SIP per arrival: nothing was overtaken
             return None
         span = self._arrivals[-1] - self._arrivals[0]
-        return span / sum(later) if span > 0.0 else None
+        return span / later if span > 0.0 else None
 
     def _slowed_down(self) -> bool:
         """The last ``settle`` intervals are equal and well above the estimate (docstring)."""
