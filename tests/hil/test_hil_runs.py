@@ -126,18 +126,20 @@ to = [6000.0, 0.0]
 spacing_mm = 20.0
 
 # Two unforeseen boxes either side of the path leave 40 mm beside the 425 mm body: closed to
-# a robot that keeps 100 mm from everything. The way on is round the outside of either.
+# a robot that keeps 100 mm from everything. The way on is round the outside of either, a
+# metre out: too far for the avoidance to find by itself while the tracking pulls it back to
+# the line (with boxes 300 mm wide it sometimes did, and no detour was needed).
 [[obstacles]]
 name = "passage-left"
 kind = "box"
 min = [2800.0, 252.5]
-max = [3200.0, 552.5]
+max = [3200.0, 1252.5]
 known = false
 
 [[obstacles]]
 name = "passage-right"
 kind = "box"
-min = [2800.0, -552.5]
+min = [2800.0, -1252.5]
 max = [3200.0, -252.5]
 known = false
 """
@@ -156,7 +158,7 @@ def test_a_closed_passage_is_gone_round_by_a_detour(tmp_path: Path, sim_factory,
     assert truth[-1]["y_mm"] == pytest.approx(0.0, abs=250.0)
     # It went round, not through: beside the boxes the body's centre was out wide.
     beside = [s for s in truth if 2800.0 <= float(s["x_mm"]) <= 3200.0]  # type: ignore[arg-type]
-    assert beside and min(abs(float(s["y_mm"])) for s in beside) > 552.5  # type: ignore[arg-type]
+    assert beside and min(abs(float(s["y_mm"])) for s in beside) > 1252.5  # type: ignore[arg-type]
     cycles = read_cycles(only_log(tmp_path / "logs"))
     detours = [c["detour"] for c in cycles if c.get("detour")]
     assert any(str(d).startswith("blocked on the path: detour of") for d in detours), detours
