@@ -42,7 +42,13 @@ log = structlog.get_logger("pioneer-sim")
 # with nobody listening loses bytes too) rather than grow memory without bound.
 MAX_WRITE_BUFFER_BYTES = 1 << 20
 PTY_PROBE_S = 0.02
-MAX_CATCH_UP_S = 5.0  # simulated seconds of robot one tick may compute (then time slips)
+# How far past its deadline (simulated seconds) the emulator may find itself before simulated
+# time slips. A process that the host did not schedule for a while would otherwise run the
+# robot on through the lost time on its last command and act on the bytes waiting in its
+# socket only then: a command latency of the emulator's host, which no robot has (its
+# firmware runs in real time). Beyond this, the robot's world stops for as long as the
+# emulator was away, and commands reach it no later than a real robot's would.
+MAX_LATE_S = 0.1
 READ_SIZE = 4096
 SHUTDOWN_WAIT_S = 2.0  # wall seconds a client handler gets to finish when the emulator stops
 
@@ -208,6 +214,9 @@ class SimIO:
         self.connections = 0
         self._warned_behind = False
         self._advanced_to = 0.0
+        self._due: float | None = None  # the deadline the pump last slept for
+        self.slips = 0  # how often simulated time slipped (MAX_LATE_S), and by how much
+        self.slipped_s = 0.0
 
     # -- shared machinery -------------------------------------------------------------------
 
@@ -222,15 +231,18 @@ class SimIO:
     def _sim_now(self) -> float:
         """The simulated time to run the server to (every server call goes through here)."""
         now = self.clock.now()
-        behind = now - self._advanced_to
-        if behind > MAX_CATCH_UP_S:
-            # The machine cannot run the robot at --speed: let simulated time slip rather than
-            # catch up in ever longer steps (the process would stop answering, even signals).
-            self.clock.slip(behind - MAX_CATCH_UP_S)
-            now = self.clock.now()
-            if not self._warned_behind:
-                self._warned_behind = True
-                log.warning("cannot keep up: simulated time slips", speed=self.clock.speed)
+        if self._due is not None:
+            late = now - max(self._due, self._advanced_to)
+            if late > MAX_LATE_S:
+                # The host kept the emulator from running at --speed (MAX_LATE_S).
+                self.clock.slip(late - MAX_LATE_S)
+                self.slips += 1
+                self.slipped_s += late - MAX_LATE_S
+                now = self.clock.now()
+                if not self._warned_behind:
+                    self._warned_behind = True
+                    log.warning("cannot keep up: simulated time slips", speed=self.clock.speed,
+                                late_s=round(late, 3))
         self._advanced_to = max(self._advanced_to, now)
         return now
 
@@ -290,7 +302,8 @@ class SimIO:
         if self._record is not None:
             self._record.event(now, self.clock.wall_s(), "disconnect")
         stats = getattr(self.server, "stats", None)
-        log.info("client disconnected", t_s=round(now, 3), why=why, stats=str(stats))
+        log.info("client disconnected", t_s=round(now, 3), why=why, stats=str(stats),
+                 time_slips=self.slips, time_slipped_s=round(self.slipped_s, 3))
         self._kick()
 
     def _on_rx(self, data: bytes) -> None:
@@ -325,6 +338,7 @@ class SimIO:
         while True:
             self._tick()
             deadline = self._next_deadline()
+            self._due = deadline
             early = deadline - self._lead_s
             if self.clock.now() < early:
                 await self._sleep_until(early)

@@ -23,6 +23,7 @@ from pioneer_bridge.bench.report import (
     envelope_lines,
     format_table,
     shortfalls,
+    slip_line,
     summarize,
     write_details,
     write_results,
@@ -191,6 +192,9 @@ def report(results: list[JobResult], out_dir: Path, wall_s: float, args: argpars
     mode = "hil" if args.hil else "in-process"
     cycles = sum(r.cycles for r in results)
     print(f"\n{len(results)} runs ({mode}), {cycles} cycles, wall {wall_s:.1f} s; results: {path}")
+    slipped = slip_line(results)
+    if slipped:
+        print(slipped)
     for name in dict.fromkeys(r.row["controller"] for r in results):
         if name == "pure-pursuit":
             continue  # the baseline stops at obstacles by design; its misses are expected

@@ -27,6 +27,7 @@ skipped here with a note.
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -76,6 +77,9 @@ class HilRun:
     daemon_exit: int | None
     timed_out: bool
     wall_s: float
+    #: robot time the emulator's clock slipped because its host did not run it on time (its
+    #: world stopped meanwhile; `sim.io.MAX_LATE_S`), None if its log does not say
+    emulator_slipped_s: float | None = None
 
 
 def daemon_config(envelope: EnvelopeConfig, detour: DetourRules = DAEMON_DETOURS) -> str:
@@ -128,7 +132,15 @@ def run_processes(
             shutil.copyfile(logs[0], dest)
         finally:
             sim.stop()
-    return HilRun(dest, truth, code, timed_out, time.perf_counter() - t0)
+        slipped = emulator_slipped_s(sim.stderr_path.read_text(errors="replace"))
+    return HilRun(dest, truth, code, timed_out, time.perf_counter() - t0, slipped)
+
+
+def emulator_slipped_s(sim_log: str) -> float | None:
+    """The robot time the emulator's clock slipped over a run, from its log's last
+    "client disconnected" line (None if there is none)."""
+    found = re.findall(r"time_slipped_s=([0-9.]+)", sim_log)
+    return float(found[-1]) if found else None
 
 
 def read_topic(path: Path, topic: str) -> list[dict[str, Any]]:
@@ -241,6 +253,7 @@ def run_hil_one(
         png,
         interventions=count_interventions(cycles),
         detours=max(len(logged_ref) - 1, 0),
+        emulator_slipped_s=run.emulator_slipped_s,
     )
 
 

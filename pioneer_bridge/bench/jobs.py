@@ -79,6 +79,8 @@ class JobResult:
     interventions: int | None = None
     #: detours the robot was sent on (new references after the one it was given)
     detours: int | None = None
+    #: --hil: robot time the emulator's clock slipped (its host fell behind), else None
+    emulator_slipped_s: float | None = None
 
 
 def failed_row(scenario: str, controller: str) -> dict[str, Any]:

@@ -254,6 +254,17 @@ def envelope_lines(results: Sequence[Any]) -> list[str]:
     return out
 
 
+def slip_line(results: Sequence[Any]) -> str | None:
+    """--hil: how often the emulator's clock slipped because its host fell behind (None if it
+    never did, or in-process)."""
+    slipped = [r.emulator_slipped_s for r in results if r.emulator_slipped_s]
+    if not slipped:
+        return None
+    return (f"the emulator's clock slipped in {len(slipped)} of {len(results)} runs, "
+            f"{sum(slipped):.2f} s of robot time in all, at most {max(slipped):.2f} s in one: "
+            f"its host did not run it on time, and the robot's world stopped meanwhile")
+
+
 def write_details(path: Path, results: Sequence[Any]) -> Path:
     """DIR/details.json: per run, what results.json leaves out (end reason, rejoined, detours,
     files)."""
@@ -277,6 +288,7 @@ def write_details(path: Path, results: Sequence[Any]) -> Path:
                 else _finite_or_none(m.mean_abs_accel_mm_s2),
                 "envelope_interventions": r.interventions,
                 "detours": r.detours,
+                "emulator_slipped_s": r.emulator_slipped_s,
                 "log": r.log_path,
                 "figure": r.png_path,
             }

@@ -93,6 +93,7 @@ def test_a_hil_run_detours_as_told_and_is_measured_against_the_path_given(tmp_pa
 
     row, details = hil("hil")
     assert details["detours"] >= 1 and row["contacts"] == 0
+    assert isinstance(details["emulator_slipped_s"], float)  # read off the emulator's log
     log = tmp_path / "hil" / "long-line-box-default.mcap"
     references = read_topic(log, "/pioneer/reference")
     assert len(references) == details["detours"] + 1

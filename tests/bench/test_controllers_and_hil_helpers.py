@@ -7,8 +7,10 @@ import math
 import pytest
 
 from pioneer_bridge.bench.controllers import make_navigator, parse_controllers
-from pioneer_bridge.bench.hil import trace_from_cycles, truth_contacts
+from pioneer_bridge.bench.hil import emulator_slipped_s, trace_from_cycles, truth_contacts
+from pioneer_bridge.bench.jobs import JobResult
 from pioneer_bridge.bench.purepursuit import PurePursuit, SonarMountXY
+from pioneer_bridge.bench.report import slip_line
 from pioneer_bridge.control.navigator import Navigator
 from pioneer_bridge.control.trajectory import Trajectory, line_trajectory
 from pioneer_bridge.control.types import NavInput
@@ -75,3 +77,21 @@ def test_truth_contacts_count_onsets_per_obstacle() -> None:
         {"contact": True, "contact_obstacle": 0},
     ]
     assert truth_contacts(samples) == 3
+
+
+def test_the_emulators_slip_is_read_from_its_last_disconnect_line() -> None:
+    log = ("event='client disconnected' t_s=9.1 time_slips=2 time_slipped_s=0.25\n"
+           "event='client disconnected' t_s=20.4 time_slips=5 time_slipped_s=1.5\n")
+    assert emulator_slipped_s(log) == 1.5
+    assert emulator_slipped_s("event='listening' port=8101\n") is None
+
+
+def test_the_slip_line_counts_the_runs_whose_emulator_fell_behind() -> None:
+    def run(slipped: float | None) -> JobResult:
+        return JobResult(0, {}, None, "", 0, 0.0, 0, None, None, emulator_slipped_s=slipped)
+
+    assert slip_line([run(None), run(0.0)]) is None
+    line = slip_line([run(0.0), run(0.5), run(1.25), run(None)])
+    assert line is not None
+    assert line.startswith("the emulator's clock slipped in 2 of 4 runs, 1.75 s of robot time "
+                           "in all, at most 1.25 s in one")

@@ -414,3 +414,49 @@ def test_battery_drains_over_the_link(tmp_path: Path) -> None:
     socs = [s.state_of_charge_pct for s in sips + later]
     assert all(p is not None for p in socs) and socs[-1] < socs[0]  # type: ignore[operator]
     assert (config.low_battery_dv, config.shutdown_voltage_dv) == (120, 100)
+
+
+def test_a_command_sent_while_the_emulator_is_not_running_reaches_the_robot_on_time(
+        tmp_path: Path) -> None:
+    # A host that does not schedule the emulator for a while (here: SIGSTOP) must not turn
+    # into command latency: the robot's world stops meanwhile (sim.io.MAX_LATE_S), and a
+    # command waiting in the socket acts as soon after the robot's last SIP as a real robot's.
+    from sim.io import MAX_LATE_S
+
+    sim = SimProcess(tmp_path, "--tcp", "127.0.0.1:0", "--record", str(tmp_path / "rec.jsonl"),
+                     "--truth-log", str(tmp_path / "truth.mcap"), world=WALL_WORLD)
+    try:
+        client, sock = Client.tcp(sim.tcp_address())
+        with sock:
+            client.handshake()
+            client.send(Command.ENABLE, 1)
+            client.send(Command.VEL, 300)
+            assert x_mm(client.sips_for(wall(1.5))[-1]) > 100.0
+            sim.proc.send_signal(signal.SIGSTOP)
+            try:
+                client.send(Command.VEL, 0)
+                time.sleep(wall(6.0))  # 6 s of robot time at 300 mm/s: into the wall at 2 m
+            finally:
+                sim.proc.send_signal(signal.SIGCONT)
+            sips = client.sips_for(wall(2.0))
+            assert sips[-1].left_vel_raw == 0 and sips[-1].right_vel_raw == 0
+        assert sim.terminate() == 0
+    finally:
+        sim.kill()
+    entries = list(read_record(tmp_path / "rec.jsonl"))
+    stop_at = next(i for i, e in enumerate(entries)
+                   if e.dir == "rx" and e.data == encode_command(Command.VEL, 0))
+    last_sip_t = max(e.t_s for e in entries[:stop_at] if e.dir == "tx")
+    sip_period_s = 0.1
+    assert entries[stop_at].t_s - last_sip_t <= sip_period_s + MAX_LATE_S + 0.02
+    from mcap.reader import make_reader
+
+    with (tmp_path / "truth.mcap").open("rb") as f:
+        truth = [json.loads(m.data) for _, _, m in make_reader(f).iter_messages(
+            topics=["/sim/truth"])]
+    assert not any(s["contact"] for s in truth)
+    assert max(s["x_mm"] for s in truth) < 1000.0
+    said = sim.stderr_path.read_text()
+    assert "cannot keep up: simulated time slips" in said
+    slipped = re.search(r"time_slipped_s=([0-9.]+)", said)
+    assert slipped and float(slipped.group(1)) > 3.0, said[-1500:]
