@@ -146,8 +146,10 @@ def fell_behind(cycles: Sequence[dict[str, Any]]) -> str | None:
     runs = [n for n in runs if n > 0]
     if not runs:
         return None
+    sips_word = "SIP" if sum(runs) == 1 else "SIPs"
     cycles_word = "cycle" if len(runs) == 1 else "cycles"
-    return (f"{sum(runs)} SIPs overtaken in {len(runs)} {cycles_word}, at most {max(runs)} at once"
+    return (f"{sum(runs)} {sips_word} overtaken in {len(runs)} {cycles_word}, at most "
+            f"{max(runs)} at once"
             " (the envelope then checked each command longer, docs/daemon.md)")
 
 

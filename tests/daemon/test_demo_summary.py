@@ -13,6 +13,8 @@ def test_sips_overtaken_after_the_first_cycle_are_told() -> None:
 def test_one_cycle_is_one() -> None:
     text = fell_behind([{"overtaken_sips": 4}, {"overtaken_sips": 2}])
     assert text is not None and text.startswith("2 SIPs overtaken in 1 cycle, at most 2 at once")
+    text = fell_behind([{"overtaken_sips": 4}, {"overtaken_sips": 1}])
+    assert text is not None and text.startswith("1 SIP overtaken in 1 cycle, at most 1 at once")
 
 
 def test_a_daemon_that_kept_up_has_no_such_line() -> None:
