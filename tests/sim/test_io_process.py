@@ -7,6 +7,7 @@ on how long to wait for something; no test asserts a timing.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
@@ -179,6 +180,17 @@ class Client:
         return False
 
 
+@contextlib.contextmanager
+def driving(sim: SimProcess, vel_mm_s: int) -> Iterator[Client]:
+    """A client of ``sim`` over TCP, connected, motors on, driving at ``vel_mm_s``."""
+    client, sock = Client.tcp(sim.tcp_address())
+    with sock:
+        client.handshake()
+        client.send(Command.ENABLE, 1)
+        client.send(Command.VEL, vel_mm_s)
+        yield client
+
+
 def x_mm(sip: Sip) -> float:
     raw = sip.x_raw & 0x7FFF
     return (raw - 0x8000 if raw > 0x4000 else raw) * P2DE.dist_conv_mm
@@ -340,11 +352,7 @@ def test_signal_with_a_client_connected_exits_0_without_a_traceback(
 ) -> None:
     sim = SimProcess(tmp_path, "--tcp", "127.0.0.1:0")
     try:
-        client, sock = Client.tcp(sim.tcp_address())
-        with sock:
-            client.handshake()
-            client.send(Command.ENABLE, 1)
-            client.send(Command.VEL, 200)
+        with driving(sim, 200) as client:
             assert client.sips_for(wall(0.5))  # streaming to a connected client
             assert sim.terminate(sig) == 0
             assert client.wait_closed()  # the emulator closed the link on its way out
@@ -426,11 +434,7 @@ def test_a_command_sent_while_the_emulator_is_not_running_reaches_the_robot_on_t
     sim = SimProcess(tmp_path, "--tcp", "127.0.0.1:0", "--record", str(tmp_path / "rec.jsonl"),
                      "--truth-log", str(tmp_path / "truth.mcap"), world=WALL_WORLD)
     try:
-        client, sock = Client.tcp(sim.tcp_address())
-        with sock:
-            client.handshake()
-            client.send(Command.ENABLE, 1)
-            client.send(Command.VEL, 300)
+        with driving(sim, 300) as client:
             assert x_mm(client.sips_for(wall(1.5))[-1]) > 100.0
             sim.proc.send_signal(signal.SIGSTOP)
             try:
