@@ -42,7 +42,7 @@ from pioneer_bridge.control.planner import plan_path
 from pioneer_bridge.control.trajectory import Trajectory, polyline_trajectory
 from pioneer_bridge.errors import PlanError
 
-__all__ = ["Detour", "DetourSettings", "detour_planner", "plan_detour"]
+__all__ = ["Detour", "DetourSettings", "detour_planner", "plan_detour", "point_radius_mm"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -58,6 +58,9 @@ class DetourSettings:
     rejoin_clear_mm: float = 150.0
     free_start_mm: float = 400.0
     stride: int = 10
+    #: beyond half the body's width and the envelope's margin, the centre line keeps this much
+    #: more from a sensed point (room for the tracking's own error)
+    track_slack_mm: float = 50.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -156,13 +159,29 @@ def _plan_to(reference: Trajectory, rejoin: int, start_xy: tuple[float, float],
     return planned, trajectory
 
 
+def point_radius_mm(model: str, config: ControllerConfig, keep_mm: float,
+                    settings: DetourSettings | None = None) -> float:
+    """The radius a sensed point is planned round as. The envelope keeps the body ``keep_mm``
+    (its margin) from every point, so a centre line passing one nearer than half the body's
+    width + ``keep_mm`` + the tracking's slack would be stopped on its own detour, and be
+    blocked again. The planner's inflation (robot radius + its margin) already keeps that at
+    the envelope's default margin; a wider margin grows the points."""
+    from protocol import robot_params
+
+    s = settings or DetourSettings()
+    params = robot_params(model)
+    inflation = params.radius_mm + config.planner.margin_mm
+    return max(s.point_radius_mm, params.width_mm / 2.0 + keep_mm + s.track_slack_mm - inflation)
+
+
 def plan_detour(reference: Trajectory, i_from: int, start_xy: tuple[float, float],
                 sensed_points: FloatArray, known_shapes: Sequence[Any],
                 config: ControllerConfig, model: str,
-                settings: DetourSettings | None = None) -> Detour | str:
+                settings: DetourSettings | None = None, keep_mm: float = 0.0) -> Detour | str:
     """A detour from ``start_xy`` (the robot, world mm) back to ``reference`` past its sample
-    ``i_from``, around ``known_shapes`` and ``sensed_points`` ((N, 2) world mm); or, when
-    there is none, the reason (a string)."""
+    ``i_from``, around ``known_shapes`` and ``sensed_points`` ((N, 2) world mm), passing the
+    points far enough for the body to keep ``keep_mm`` (the envelope's margin) from them; or,
+    when there is none, the reason (a string)."""
     from protocol import robot_params
     from sim.geometry import Circle
 
@@ -170,13 +189,14 @@ def plan_detour(reference: Trajectory, i_from: int, start_xy: tuple[float, float
     sensed = _thinned(np.asarray(sensed_points, dtype=np.float64).reshape(-1, 2), start_xy,
                       s.reach_mm, s.thin_mm)
     minimum = robot_params(model).radius_mm + config.planner.margin_mm
+    radius = point_radius_mm(model, config, keep_mm, s)
     # The planner refuses a goal within its inflation of a known obstacle, and the reference
     # given may pass nearer than that: such samples are no rejoin point either.
     rejoin = _rejoin_index(reference, max(0, min(i_from, reference.n)), sensed,
-                           minimum + s.point_radius_mm + s.rejoin_clear_mm, s.rejoin_after_mm,
+                           minimum + radius + s.rejoin_clear_mm, s.rejoin_after_mm,
                            known_shapes, minimum + config.planner.cell_mm)
     obstacles = tuple(_Obstacle(shape) for shape in known_shapes) + tuple(
-        _Obstacle(Circle(float(x), float(y), s.point_radius_mm)) for x, y in sensed)
+        _Obstacle(Circle(float(x), float(y), radius)) for x, y in sensed)
     world = _PlanningMap(_Start(model), obstacles)
     reason = ""
     # A rejoin corner too sharp to round within the path's turn limit: rejoin farther on.
@@ -201,10 +221,10 @@ def detour_planner(known_shapes: Sequence[Any], config: ControllerConfig, model:
     reference in use for the robot at ``pose``, and a fresh navigator (``make_navigator``) on
     it; or why there is none."""
 
-    def replan(reference: Trajectory, pose: Any, i_min: int,
-               points: FloatArray) -> tuple[Any, Detour] | str:
+    def replan(reference: Trajectory, pose: Any, i_min: int, points: FloatArray,
+               keep_mm: float) -> tuple[Any, Detour] | str:
         found = plan_detour(reference, i_min, (float(pose.x_mm), float(pose.y_mm)), points,
-                            known_shapes, config, model, settings)
+                            known_shapes, config, model, settings, keep_mm)
         if isinstance(found, str):
             return found
         return make_navigator(found.trajectory), found

@@ -157,9 +157,10 @@ class DetourEvent:
 
 
 #: Plans a detour off the reference in use, for the robot at a world pose, from its closest
-#: sample of that reference, around the sonar memory's points (N, 2): the new navigator with
-#: its detour, or why there is none.
-Replanner = Callable[[Trajectory, WorldPose, int, npt.NDArray[np.float64]],
+#: sample of that reference, around the sonar memory's points (N, 2), passing them far enough
+#: for the body to keep the envelope's margin (mm; 0 without an envelope): the new navigator
+#: with its detour, or why there is none.
+Replanner = Callable[[Trajectory, WorldPose, int, npt.NDArray[np.float64], float],
                      "tuple[Navigating, Detour] | str"]
 
 
@@ -430,7 +431,8 @@ class ControlLoop:
         self._backing = None
         points = (self.envelope.memory.points.copy() if self.envelope is not None
                   else np.zeros((0, 2)))
-        found = self.replanner(self.reference, self.pose, int(nav.i_min), points)
+        keep_mm = self.envelope.config.margin_mm if self.envelope is not None else 0.0
+        found = self.replanner(self.reference, self.pose, int(nav.i_min), points, keep_mm)
         self.blocked.new_path(self.robot_t_s)
         if isinstance(found, str):
             return DetourEvent(f"blocked on the path, no detour: {found}", None)

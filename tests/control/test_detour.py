@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 
 from pioneer_bridge.control.config import load_controller_config
-from pioneer_bridge.control.detour import Detour, DetourSettings, detour_planner, plan_detour
+from pioneer_bridge.control.detour import (
+    Detour,
+    DetourSettings,
+    detour_planner,
+    plan_detour,
+    point_radius_mm,
+)
 from pioneer_bridge.control.trajectory import line_trajectory
 from sim.geometry import Box, distance_to_shape
 
@@ -114,7 +120,35 @@ def test_the_replanner_hands_the_cycle_a_navigator_on_the_detour() -> None:
     class Pose:
         x_mm, y_mm, th_rad = 2300.0, 0.0, 0.0
 
-    found = replan(REFERENCE, Pose(), 115, _passage_points(40.0))
+    found = replan(REFERENCE, Pose(), 115, _passage_points(40.0), 100.0)
     assert not isinstance(found, str)
     navigator, detour = found
     assert navigator == ("navigator", detour.trajectory) and made == [detour.trajectory]
+
+
+def test_at_the_default_margin_the_points_keep_their_own_radius() -> None:
+    # Half the body (212.5) + the margin (100) + the slack (50) is within the planner's
+    # inflation (250 + 100) and the points' 50 mm: nothing changes at the default margin.
+    assert point_radius_mm("p2de", CONFIG, 100.0) == DetourSettings().point_radius_mm
+    assert point_radius_mm("p2de", CONFIG, 0.0) == DetourSettings().point_radius_mm
+
+
+def _body_clearance_past_the_start(detour: Detour, points: np.ndarray) -> float:
+    """The least distance from the body's side to a point, past the free start."""
+    t = detour.trajectory
+    far = np.hypot(t.x_mm - t.x_mm[0], t.y_mm - t.y_mm[0]) > DetourSettings().free_start_mm
+    return float(_clearance(detour, points)[far].min()) - 212.5
+
+
+def test_a_wider_margin_is_kept_along_the_detour() -> None:
+    # With a 250 mm margin a detour at the default inflation passes the points 400 mm from
+    # the centre line, 187.5 mm from the body's side: the envelope would stop the robot on
+    # it. The points grow so that the body keeps the margin and the slack.
+    points = _passage_points(40.0)
+    keep = 250.0
+    assert point_radius_mm("p2de", CONFIG, keep) == pytest.approx(212.5 + 250.0 + 50.0 - 350.0)
+    wide = plan_detour(REFERENCE, 115, (2300.0, 0.0), points, (), CONFIG, "p2de", keep_mm=keep)
+    narrow = plan_detour(REFERENCE, 115, (2300.0, 0.0), points, (), CONFIG, "p2de")
+    assert isinstance(wide, Detour) and isinstance(narrow, Detour)
+    assert _body_clearance_past_the_start(wide, points) >= keep + 50.0 - 25.0 * np.sqrt(2.0)
+    assert _body_clearance_past_the_start(narrow, points) < keep

@@ -100,7 +100,8 @@ class Replanner:
         self.detour = line_trajectory((0.0, 0.0), (0.0, 2000.0), 20.0)
 
     def __call__(self, reference: Trajectory, pose: WorldPose, i_min: int,
-                 points: np.ndarray) -> object:
+                 points: np.ndarray, keep_mm: float) -> object:
+        assert keep_mm == Envelope(P2DE).config.margin_mm  # the envelope's margin is passed on
         self.calls.append((reference, (pose.x_mm, pose.y_mm), i_min, points.shape[0]))
         if self.result is not None:
             return self.result
