@@ -175,7 +175,8 @@ class Session:
         if stall_s > self._stall_told_s:
             sips = round(stall_s / clock.period_s)
             self.on_event("warning",
-                          f"the daemon fell behind: {sips} SIPs ({stall_s:.1f} s of robot"
+                          f"the daemon fell behind: {sips} SIP{'' if sips == 1 else 's'}"
+                          f" ({stall_s:.1f} s of robot"
                           f" time) went by without a cycle; each command is checked"
                           f" {stall_s:.1f} s longer until {clock.stall_memory_s:g} s pass"
                           " without such a stall")

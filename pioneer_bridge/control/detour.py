@@ -169,9 +169,16 @@ def point_radius_mm(model: str, config: ControllerConfig, keep_mm: float,
     from protocol import robot_params
 
     s = settings or DetourSettings()
-    params = robot_params(model)
-    inflation = params.radius_mm + config.planner.margin_mm
-    return max(s.point_radius_mm, params.width_mm / 2.0 + keep_mm + s.track_slack_mm - inflation)
+    half_width = robot_params(model).width_mm / 2.0
+    return max(s.point_radius_mm,
+               half_width + keep_mm + s.track_slack_mm - _inflation_mm(model, config))
+
+
+def _inflation_mm(model: str, config: ControllerConfig) -> float:
+    """The planner's minimum inflation of an obstacle: the robot's radius + its margin."""
+    from protocol import robot_params
+
+    return robot_params(model).radius_mm + config.planner.margin_mm
 
 
 def plan_detour(reference: Trajectory, i_from: int, start_xy: tuple[float, float],
@@ -182,13 +189,12 @@ def plan_detour(reference: Trajectory, i_from: int, start_xy: tuple[float, float
     ``i_from``, around ``known_shapes`` and ``sensed_points`` ((N, 2) world mm), passing the
     points far enough for the body to keep ``keep_mm`` (the envelope's margin) from them; or,
     when there is none, the reason (a string)."""
-    from protocol import robot_params
     from sim.geometry import Circle
 
     s = settings or DetourSettings()
     sensed = _thinned(np.asarray(sensed_points, dtype=np.float64).reshape(-1, 2), start_xy,
                       s.reach_mm, s.thin_mm)
-    minimum = robot_params(model).radius_mm + config.planner.margin_mm
+    minimum = _inflation_mm(model, config)
     radius = point_radius_mm(model, config, keep_mm, s)
     # The planner refuses a goal within its inflation of a known obstacle, and the reference
     # given may pass nearer than that: such samples are no rejoin point either.
